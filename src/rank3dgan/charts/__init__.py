@@ -1,0 +1,1 @@
+"""Multi-chart structure: landmarks, triplets, rigidity, normalisation, reconstruction."""

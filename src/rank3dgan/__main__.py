@@ -1,0 +1,3 @@
+from rank3dgan.cli import main
+
+raise SystemExit(main())

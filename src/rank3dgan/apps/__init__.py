@@ -1,0 +1,1 @@
+"""Applications of a trained model: generate, edit, transfer, render, export."""

@@ -1,0 +1,209 @@
+"""What every mesh source gives: a template with its chart structure, and sampled meshes.
+
+A source is a small object with three methods (`template`, `sample`, `vertices`); the registry maps
+the names used by ``rank3dgan prepare --source NAME`` to factories.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from importlib import resources
+from typing import Any, Protocol
+
+import numpy as np
+
+from rank3dgan.data.errors import SourceError
+
+
+@dataclass(frozen=True)
+class Structure:
+    """Landmarks and the landmark groups that define the charts.
+
+    Sphere-type charts use triplets (middle element = the π-cone); a disk-type chart uses one
+    quadruplet of boundary landmarks in boundary order.
+    """
+
+    landmark_names: tuple[str, ...]
+    """(L,) names, e.g. ``"hand_tip.L"``."""
+    landmarks: tuple[int, ...]
+    """(L,) template vertex ids."""
+    triplets: tuple[tuple[int, int, int], ...] = ()
+    """(K, 3) indices into `landmarks`, for sphere-type charts."""
+    quadruplets: tuple[tuple[int, int, int, int], ...] = ()
+    """(K, 4) indices into `landmarks`, for disk-type charts."""
+
+    @property
+    def kind(self) -> str:
+        """``"sphere"`` or ``"disk"``."""
+        return "disk" if self.quadruplets else "sphere"
+
+    @property
+    def groups(self) -> tuple[tuple[int, ...], ...]:
+        """The triplets or the quadruplets."""
+        return self.quadruplets or self.triplets
+
+    def group_vertex_ids(self) -> np.ndarray:
+        """(K, 3) or (K, 4) template vertex ids of the groups."""
+        return np.asarray(self.landmarks, dtype=np.int64)[np.asarray(self.groups, dtype=np.int64)]
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-able dict (the form stored in dataset.json)."""
+        return {
+            "kind": self.kind,
+            "landmark_names": list(self.landmark_names),
+            "landmarks": list(self.landmarks),
+            "triplets": [list(t) for t in self.triplets],
+            "quadruplets": [list(q) for q in self.quadruplets],
+        }
+
+    @staticmethod
+    def from_json(d: dict[str, Any]) -> Structure:
+        """Inverse of `to_json`."""
+        return Structure(
+            landmark_names=tuple(d["landmark_names"]),
+            landmarks=tuple(int(x) for x in d["landmarks"]),
+            triplets=tuple(tuple(int(x) for x in t) for t in d.get("triplets", [])),
+            quadruplets=tuple(tuple(int(x) for x in q) for q in d.get("quadruplets", [])),
+        )
+
+    @staticmethod
+    def from_names(landmarks: dict[str, int], groups: list[list[str]], kind: str) -> Structure:
+        """Build from named landmarks and groups of names."""
+        names = tuple(landmarks)
+        index = {n: k for k, n in enumerate(names)}
+        ids = tuple(tuple(index[n] for n in g) for g in groups)
+        ids_lm = tuple(int(landmarks[n]) for n in names)
+        if kind == "disk":
+            return Structure(names, ids_lm, quadruplets=ids)  # type: ignore[arg-type]
+        return Structure(names, ids_lm, triplets=ids)  # type: ignore[arg-type]
+
+
+def load_structure_file(name: str) -> tuple[Structure, dict[str, Any]]:
+    """A structure shipped in ``rank3dgan/data/structures/<name>.json``.
+
+    Returns:
+        The structure and the file's full dict (with its notes and measured numbers).
+    """
+    text = resources.files("rank3dgan.data").joinpath("structures", f"{name}.json").read_text()
+    d = json.loads(text)
+    key = "quadruplets" if d["kind"] == "disk" else "triplets"
+    return Structure.from_names(d["landmarks"], d[key], d["kind"]), d
+
+
+@dataclass(frozen=True)
+class Template:
+    """The mesh all of a source's meshes share (vertex correspondence), with its annotations."""
+
+    verts: np.ndarray
+    """(V, 3) float64 template positions, metres."""
+    faces: np.ndarray
+    """(F, 3) int64 faces."""
+    structure: Structure
+    """Landmarks and triplets (or the quadruplet)."""
+    part_labels: np.ndarray
+    """(V,) int8 part label per vertex, indices into `part_names`."""
+    part_names: tuple[str, ...]
+    """Names of the part labels."""
+    chart_size: int = 64
+    """Default chart resolution n (charts are n x n)."""
+
+
+@dataclass(frozen=True)
+class Samples:
+    """Parameters of N meshes drawn from a source, with their ground-truth attributes."""
+
+    params: np.ndarray
+    """(N, Q) float64 parameters that `MeshSource.vertices` turns into meshes."""
+    param_names: tuple[str, ...]
+    """(Q,) names of the parameters."""
+    attributes: np.ndarray
+    """(N, A) float64 ground-truth attribute values (NaN where unknown)."""
+    attribute_names: tuple[str, ...]
+    """(A,) names, in the order asked for."""
+    ends: np.ndarray | None = None
+    """(N, A) int8: +1 sampled from the high end, −1 from the low end; None without ends."""
+    pairs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    """Fixed comparisons (i (P,), j (P,), labels (P, A) int8) for sources that come with pairs."""
+    attribute_units: tuple[str, ...] = ()
+    """(A,) unit of each attribute (e.g. ``"phenotype"``, ``"degree"``)."""
+    info: dict[str, Any] = field(default_factory=dict)
+    """Extra provenance (sampling ranges, model version)."""
+
+
+class MeshSource(Protocol):
+    """A source of meshes in vertex correspondence."""
+
+    name: str
+    attribute_names: tuple[str, ...]
+    """Attributes this source can rank."""
+
+    def template(self) -> Template:
+        """The shared template mesh, structure and part labels."""
+        ...
+
+    def sample(self, n: int, attributes: tuple[str, ...], rng: np.random.Generator) -> Samples:
+        """Draw N meshes' parameters, ranked attributes at the ends of their ranges."""
+        ...
+
+    def vertices(self, params: np.ndarray) -> np.ndarray:
+        """(B, Q) parameters -> (B, V, 3) float32 positions in metres."""
+        ...
+
+
+_REGISTRY: dict[str, Callable[..., MeshSource]] = {}
+
+
+def register(name: str) -> Callable[[Callable[..., MeshSource]], Callable[..., MeshSource]]:
+    """Class decorator adding a source factory to the registry."""
+
+    def wrap(factory: Callable[..., MeshSource]) -> Callable[..., MeshSource]:
+        _REGISTRY[name] = factory
+        return factory
+
+    return wrap
+
+
+def source_names() -> tuple[str, ...]:
+    """Names accepted by `get_source`."""
+    _load_builtin()
+    return tuple(_REGISTRY)
+
+
+def get_source(name: str, **options: Any) -> MeshSource:
+    """Instantiate a registered source.
+
+    Args:
+        name: e.g. ``"anny-body-lite"``, ``"folder"``, ``"pca-npz"``.
+        **options: source options (e.g. ``path=`` for user sources).
+
+    Raises:
+        SourceError: unknown name or bad options.
+    """
+    _load_builtin()
+    if name not in _REGISTRY:
+        raise SourceError(f"unknown source {name!r}; choose one of {', '.join(_REGISTRY)}")
+    try:
+        return _REGISTRY[name](**options)
+    except TypeError as e:
+        raise SourceError(f"bad options for source {name!r}: {e}") from e
+
+
+def check_attributes(requested: tuple[str, ...], available: tuple[str, ...], source: str) -> None:
+    """Refuse unknown, duplicate or missing attribute names with a clear message."""
+    if not requested:
+        raise SourceError(f"source {source!r}: give at least one attribute of {available}")
+    unknown = [a for a in requested if a not in available]
+    if unknown:
+        raise SourceError(
+            f"source {source!r} has no attribute {', '.join(map(repr, unknown))}; "
+            f"choose from {', '.join(available)}"
+        )
+    if len(set(requested)) != len(requested):
+        raise SourceError(f"attributes repeated in {requested}")
+
+
+def _load_builtin() -> None:
+    # Importing the modules registers their sources.
+    from rank3dgan.data import anny_sources, folder_source, pca_sources  # noqa: F401

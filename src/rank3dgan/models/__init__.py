@@ -1,0 +1,55 @@
+"""Networks on multi-chart tensors: periodic layers, projection, landmark layer, G, D, E."""
+
+from rank3dgan.models.config import (
+    MODEL_PRESETS,
+    CriticConfig,
+    GeneratorConfig,
+    ModelConfig,
+    model_config,
+)
+from rank3dgan.models.critic import Critic, CriticBody, CriticOutput, Encoder
+from rank3dgan.models.generator import Generator, GeneratorOutput
+from rank3dgan.models.landmarks import (
+    LandmarkConsistency,
+    LandmarkStructure,
+    landmark_consensus,
+    solve_scale_translation,
+    triplet_landmark_pixels,
+)
+from rank3dgan.models.layers import (
+    PeriodicUpsample2x,
+    ZeroMean,
+    circular_conv,
+    count_parameters,
+    periodic_upsample2x,
+    reference_init_,
+    zero_mean,
+)
+from rank3dgan.models.projection import SymmetryProjection
+
+__all__ = [
+    "MODEL_PRESETS",
+    "Critic",
+    "CriticBody",
+    "CriticConfig",
+    "CriticOutput",
+    "Encoder",
+    "Generator",
+    "GeneratorConfig",
+    "GeneratorOutput",
+    "LandmarkConsistency",
+    "LandmarkStructure",
+    "ModelConfig",
+    "PeriodicUpsample2x",
+    "SymmetryProjection",
+    "ZeroMean",
+    "circular_conv",
+    "count_parameters",
+    "landmark_consensus",
+    "model_config",
+    "periodic_upsample2x",
+    "reference_init_",
+    "solve_scale_translation",
+    "triplet_landmark_pixels",
+    "zero_mean",
+]

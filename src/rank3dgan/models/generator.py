@@ -1,0 +1,129 @@
+"""Generator G(z, r) of Rank3DGAN (DESIGN.md §4; reference-code.md §2.1).
+
+Linear(latent + A -> 4*4*w0) -> w0 x 4 x 4 -> [3x3 conv] x base_convs -> blocks
+[up x2, conv, conv] -> 1x1 conv to 3K -> projection -> landmark consistency -> zero-mean.
+ReLU everywhere, no normalisation layers, every 3x3 conv circular.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+from torch import Tensor, nn
+
+from rank3dgan.models.config import GeneratorConfig
+from rank3dgan.models.landmarks import LandmarkConsistency, LandmarkStructure
+from rank3dgan.models.layers import (
+    PeriodicUpsample2x,
+    ZeroMean,
+    circular_conv,
+    reference_init_,
+)
+from rank3dgan.models.projection import SymmetryProjection
+
+
+class GeneratorOutput(NamedTuple):
+    """What G returns."""
+
+    charts: Tensor
+    """Generated charts, shape (B, K, 3, n, n): invariant, landmark-consistent, zero-mean."""
+    log_scale: Tensor | None
+    """Per-chart log-scale, shape (B, K), when the config has ``global_scale``; else None."""
+
+
+def _conv_relu(in_channels: int, out_channels: int) -> list[nn.Module]:
+    return [circular_conv(in_channels, out_channels), nn.ReLU()]
+
+
+class Generator(nn.Module):
+    """Multi-chart generator.
+
+    Args:
+        config: architecture.
+        structure: landmark structure of the K charts; required unless
+            ``config.landmark_start_epoch`` is None.
+        chart_std: data per-chart std sigma_k, shape (K,), for the landmark layer's scale prior;
+            ones when None. With ``global_scale`` the prior uses ``chart_std * exp(log_scale)``.
+    """
+
+    def __init__(
+        self,
+        config: GeneratorConfig,
+        structure: LandmarkStructure | None = None,
+        chart_std: Tensor | None = None,
+    ) -> None:
+        super().__init__()
+        self.config = config
+        w = config.widths
+        self.input_dim = config.latent_dim + config.num_attributes
+        self.linear = nn.Linear(self.input_dim, 16 * w[0])
+        base: list[nn.Module] = []
+        for _ in range(config.base_convs):
+            base += _conv_relu(w[0], w[0])
+        self.base = nn.Sequential(*base)
+        blocks = []
+        for a, b in zip(w[:-1], w[1:], strict=True):
+            layers: list[nn.Module] = [PeriodicUpsample2x(), *_conv_relu(a, b)]
+            for _ in range(config.convs_per_block - 1):
+                layers += _conv_relu(b, b)
+            blocks.append(nn.Sequential(*layers))
+        self.blocks = nn.Sequential(*blocks)
+        self.to_charts = circular_conv(w[-1], 3 * config.num_charts, kernel_size=1)
+        self.log_scale_head = nn.Linear(w[0], config.num_charts) if config.global_scale else None
+        self.projection = SymmetryProjection(config.chart_kind, config.projection)
+        self.landmarks: LandmarkConsistency | None = None
+        if config.landmark_start_epoch is not None:
+            if structure is None:
+                raise ValueError(
+                    "the generator's landmark layer needs a LandmarkStructure; pass one or set "
+                    "landmark_start_epoch=None"
+                )
+            if structure.num_charts != config.num_charts:
+                raise ValueError(
+                    f"structure has {structure.num_charts} charts, config {config.num_charts}"
+                )
+            self.landmarks = LandmarkConsistency(
+                structure, config.landmark_gamma, chart_std, config.landmark_start_epoch
+            )
+        self.zero_mean = ZeroMean()
+        reference_init_(self)
+
+    def set_epoch(self, epoch: int) -> None:
+        """Tell the generator the current (0-based) epoch; switches the landmark layer."""
+        if self.landmarks is not None:
+            self.landmarks.set_epoch(epoch)
+
+    def forward(self, z: Tensor, r: Tensor | None = None) -> GeneratorOutput:
+        """Generate charts.
+
+        Args:
+            z: latent codes, shape (B, latent_dim).
+            r: attribute values in [-1, 1], shape (B, A); may be None when A = 0.
+
+        Returns:
+            charts (B, K, 3, n, n) and log_scale (B, K) or None.
+        """
+        cfg = self.config
+        if r is None:
+            r = z.new_zeros(z.shape[0], 0)
+        if z.shape[-1] != cfg.latent_dim or r.shape[-1] != cfg.num_attributes:
+            raise ValueError(
+                f"expected z (B, {cfg.latent_dim}) and r (B, {cfg.num_attributes}), got "
+                f"{tuple(z.shape)} and {tuple(r.shape)}"
+            )
+        h = torch.relu(self.linear(torch.cat((z, r), dim=1)))  # (B, 16 w0)
+        h = self.base(h.reshape(-1, cfg.widths[0], 4, 4))  # (B, w0, 4, 4)
+        log_scale = None
+        chart_std = None
+        if self.log_scale_head is not None:
+            log_scale = self.log_scale_head(h.mean(dim=(2, 3)))  # (B, K)
+        h = self.blocks(h)  # (B, w_last, n, n)
+        n = cfg.chart_size
+        charts = self.to_charts(h).reshape(-1, cfg.num_charts, 3, n, n)  # (B, K, 3, n, n)
+        charts = self.projection(charts)
+        if self.landmarks is not None:
+            if log_scale is not None:
+                chart_std = self.landmarks.chart_std * torch.exp(log_scale)  # (B, K)
+            charts = self.landmarks(charts, chart_std)
+        return GeneratorOutput(self.zero_mean(charts), log_scale)

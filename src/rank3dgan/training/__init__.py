@@ -1,0 +1,1 @@
+"""Training: losses, configs and presets, the loop, checkpoints."""

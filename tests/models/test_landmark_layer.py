@@ -192,5 +192,7 @@ def test_bad_structures_raise():
         LandmarkStructure([[(0, 0, 0), (1, 0, 0)], [(0, 0, 0), (1, 1, 1)]], 2, N)
     with pytest.raises(ValueError, match="chart_std"):
         LandmarkConsistency(structure(), chart_std=torch.ones(K + 1))
+    with pytest.raises(ValueError, match="fixed_chart"):
+        LandmarkConsistency(structure())(torch.zeros(1, K, 3, N, N), fixed_chart=K)
     with pytest.raises(ValueError, match="even"):
         triplet_landmark_pixels(TRIPLETS, 7)

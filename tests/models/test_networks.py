@@ -15,6 +15,7 @@ from rank3dgan.models import (
     GeneratorConfig,
     LandmarkStructure,
     ModelConfig,
+    build_models,
     count_parameters,
     model_config,
     solve_scale_translation,
@@ -143,10 +144,8 @@ def counts(cfg: ModelConfig) -> tuple[int, int]:
             k, n = cfg.generator.num_charts, cfg.generator.chart_size
             triplets = [(i, (i + 1) % k, (i + 2) % k) for i in range(k)]
             structure = LandmarkStructure(triplet_landmark_pixels(triplets, n), k, n)
-        return (
-            count_parameters(Generator(cfg.generator, structure)),
-            count_parameters(Critic(cfg.critic)),
-        )
+        models = build_models(cfg, structure)
+        return count_parameters(models.generator), count_parameters(models.critic)
 
 
 @pytest.mark.parametrize(

@@ -44,7 +44,7 @@ FREE = {
 FREE_MUSCLE_WHEN_WEIGHT = (0.0, 0.5)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def filled_body_submesh() -> Submesh:
     """The pocket-filled body on topology ``anny``: 12,411 V, 24,818 F, closed, genus 0."""
     from anny.face_segmentation import get_face_segmentation_mask
@@ -57,7 +57,7 @@ def filled_body_submesh() -> Submesh:
     return sub
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def lite_submesh() -> Submesh:
     """The lite body ``notoes_collapse10pc`` as is: 1,229 V, closed, genus 0."""
     model = anny_model.load_model(anny_model.LITE)
@@ -118,7 +118,9 @@ def part_labels(topology: str, sub: Submesh) -> np.ndarray:
     part_of_bone = np.array([PART_NAMES.index(_bone_part(b)) for b in names], dtype=np.int8)
     dominant = bones[np.arange(len(bones)), weights.argmax(axis=1)]
     labels = part_of_bone[dominant]
-    fills = [np.bincount(labels[loop], minlength=len(PART_NAMES)).argmax() for loop in sub.fill_loops]
+    fills = [
+        np.bincount(labels[loop], minlength=len(PART_NAMES)).argmax() for loop in sub.fill_loops
+    ]
     return np.concatenate([labels[sub.source_ids], np.asarray(fills, dtype=np.int8)])
 
 
@@ -163,7 +165,10 @@ def posed_vertices(
 
     names = list(model.bone_labels)
     weights = model.vertex_bone_weights.numpy()
-    arm = np.isin(model.vertex_bone_indices.numpy(), [k for k, b in enumerate(names) if b.startswith(_ARM_CHAIN)])
+    arm = np.isin(
+        model.vertex_bone_indices.numpy(),
+        [k for k, b in enumerate(names) if b.startswith(_ARM_CHAIN)],
+    )
     still = (weights * arm).sum(axis=1) < 1e-6  # (Vs,) vertices no arm bone moves
     n_face = len(model.facial_action_labels)
     out = np.empty((len(phenotypes), model.template_vertices.shape[0], 3), dtype=np.float32)

@@ -68,7 +68,7 @@ def facial_actions(intensity: np.ndarray, labels: list[str]) -> np.ndarray:
     return np.clip(intensity @ recipe_matrix(labels), 0.0, 1.0)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def fat_targets() -> tuple[np.ndarray, np.ndarray]:
     """(incr, decr) displacement fields, each (Vs, 3) float32 on topology ``anny``, metres."""
     import roma
@@ -105,7 +105,7 @@ def _template_rest() -> np.ndarray:
     return anny_model.rest_vertices(model, phenotype_matrix(FACE_TEMPLATE, 1))[0]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def face_patch() -> tuple[Submesh, int]:
     """The face disk on topology ``anny`` and its nose-tip vertex (id in the patch)."""
     from anny.face_segmentation import get_face_segmentation_mask
@@ -123,7 +123,9 @@ def face_patch() -> tuple[Submesh, int]:
     mid = np.flatnonzero((np.abs(verts[:, 0]) < 1e-4) & (verts[:, 2] > mouth_z))
     mid = mid[mid < len(head_sub.source_ids)]
     nose_src = int(head_sub.source_ids[mid[np.argmin(verts[mid, 1])]])
-    dist = geodesic_distance(verts, head_sub.faces, np.array([head_sub.to_output(np.array([nose_src]))[0]]))
+    dist = geodesic_distance(
+        verts, head_sub.faces, np.array([head_sub.to_output(np.array([nose_src]))[0]])
+    )
     # Keep the head faces that touch the ball of the radius (a disk; notes/anny.md §3).
     near = np.zeros(faces.max() + 1, dtype=bool)
     near[head_sub.source_ids] = dist[: len(head_sub.source_ids)] < PATCH_RADIUS
@@ -141,7 +143,9 @@ def face_template_verts() -> np.ndarray:
     return patch.apply(_template_rest()).astype(np.float64)
 
 
-def face_quadruplet(verts: np.ndarray, faces: np.ndarray, nose: int) -> tuple[list[str], np.ndarray]:
+def face_quadruplet(
+    verts: np.ndarray, faces: np.ndarray, nose: int
+) -> tuple[list[str], np.ndarray]:
     """Four boundary landmarks in boundary order: the patch's corners seen from the front.
 
     Each corner is the boundary vertex farthest along a diagonal (±x, ±z) from the nose tip.
@@ -181,7 +185,10 @@ def face_part_labels(verts: np.ndarray, faces: np.ndarray, nose: int, n_source: 
     eyes = fills[fills != mouth]
     centres = {"nose": [nose], "mouth": [mouth], "eyes": eyes}
     rel = np.stack(
-        [geodesic_distance(verts, faces, np.asarray(centres[n])) / REGION_RADII[n] for n in PART_NAMES[1:]]
+        [
+            geodesic_distance(verts, faces, np.asarray(centres[n])) / REGION_RADII[n]
+            for n in PART_NAMES[1:]
+        ]
     )  # (3, V)
     labels = 1 + rel.argmin(axis=0)
     labels[rel.min(axis=0) >= 1.0] = 0

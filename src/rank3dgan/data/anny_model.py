@@ -101,7 +101,7 @@ def ensure_cache() -> Path:
     return root
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def load_model(topology: str = FULL):
     """The anny model of one topology, float32, lbs skinning; built once, then cached.
 

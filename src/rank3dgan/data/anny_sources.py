@@ -212,7 +212,9 @@ class AnnyFaceSource:
         info = {"ranked_ranges": FACE_RANKED, "free_ranges": FACE_FREE}
         info["free_expression"] = FREE_EXPRESSION
         info["recipes"] = face.RECIPES
-        return Samples(params, FACE_PARAMS, params[:, cols], tuple(attributes), ends, None, units, info)
+        return Samples(
+            params, FACE_PARAMS, params[:, cols], tuple(attributes), ends, None, units, info
+        )
 
     def vertices(self, params: np.ndarray) -> np.ndarray:
         model = anny_model.load_model(anny_model.FULL)

@@ -82,7 +82,9 @@ def read_pairs_csv(
         value = 1 if more == key[0] else 0
         a = attrs.index(attr)
         if lab[a] not in (-1, value):
-            raise DatasetError(f"{path}: meshes {names[key[0]]}, {names[key[1]]} compared both ways")
+            raise DatasetError(
+                f"{path}: meshes {names[key[0]]}, {names[key[1]]} compared both ways"
+            )
         lab[a] = value
     keys = sorted(table)
     i = np.array([k[0] for k in keys], np.int64)
@@ -153,11 +155,11 @@ class FolderSource:
         )
 
     def vertices(self, params: np.ndarray) -> np.ndarray:
-        _, ref_faces = read_mesh(self._files[0])
+        ref_verts, ref_faces = read_mesh(self._files[0])
         out = []
         for k in params[:, 0].astype(int):
             verts, faces = read_mesh(self._files[k])
-            if verts.shape[0] != ref_faces.max() + 1 or not np.array_equal(faces, ref_faces):
+            if len(verts) != len(ref_verts) or not np.array_equal(faces, ref_faces):
                 raise DatasetError(
                     f"{self._files[k]}: {len(verts)} vertices / {len(faces)} faces, not in "
                     f"correspondence with {self._files[0].name}; meshes must share one topology"

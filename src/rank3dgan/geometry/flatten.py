@@ -123,7 +123,11 @@ class MeshFlattener:
         return self._weights
 
     def flatten_sphere(
-        self, verts: np.ndarray, cones: tuple[int, int, int], name: str = "mesh"
+        self,
+        verts: np.ndarray,
+        cones: tuple[int, int, int],
+        name: str = "mesh",
+        path: np.ndarray | None = None,
     ) -> Flattening:
         """Type-I (4,4,2) orbifold Tutte embedding for one landmark triplet.
 
@@ -131,6 +135,8 @@ class MeshFlattener:
             verts: shape (V, 3), closed genus-0 mesh with this flattener's faces.
             cones: ``(a, b, c)``: two pi/2 cones and the pi cone c (middle of the cut).
             name: used in error messages.
+            path: a simple edge path a .. c .. b to cut along (default: shortest paths). The
+                embedding does not depend on it (up to round-off).
 
         Returns:
             The flattening; its cut-mesh area is 4 and its cones sit at -1-i, 1+i and
@@ -139,7 +145,11 @@ class MeshFlattener:
         a, b, c = (int(v) for v in cones)
         if len({a, b, c}) != 3:
             raise MeshError(f"{name}: a triplet needs three distinct cone vertices, got {cones}")
-        path = cut_path(self.topology, verts, (a, b, c), name)
+        if path is None:
+            path = cut_path(self.topology, verts, (a, b, c), name)
+        path = np.asarray(path, dtype=np.int64)
+        if path[0] != a or path[-1] != b or (path == c).sum() != 1:
+            raise MeshError(f"{name}: a cut path must run a={a} .. c={c} .. b={b}")
         k_c = int(np.flatnonzero(path == c)[0])
         omega = np.ones(self.faces.shape, dtype=np.complex128)
         kappa = np.zeros(self.faces.shape, dtype=np.complex128)

@@ -213,6 +213,7 @@ def validate_mesh(verts: np.ndarray, faces: np.ndarray, kind: str, name: str = "
             f"{name}: a vertex touches the boundary more than once (non-manifold vertex);"
             " repair the mesh"
         )
+    _check_vertex_fans(faces, n_verts, name)
     euler = n_verts - n_edges + len(faces)
     loops = boundary_loops(faces) if len(b_tails) else []
     if kind == "sphere":
@@ -241,25 +242,36 @@ def validate_mesh(verts: np.ndarray, faces: np.ndarray, kind: str, name: str = "
             )
     else:
         raise ValueError(f"unknown chart kind {kind!r}; expected 'sphere' or 'disk'")
-    _check_vertex_fans(faces, n_verts, name)
 
 
 def _check_vertex_fans(faces: np.ndarray, n_verts: int, name: str) -> None:
-    """Each vertex's faces must form one fan: #faces - #link edges shared == 0 or 1 per vertex."""
-    # For a manifold vertex, the faces around it form a single disk (interior) or a single
-    # strip (boundary), so the number of faces minus the number of interior edges at the
-    # vertex is 0 (closed fan) or 1 (open fan). Two fans glued at a vertex give 2 or more.
+    """Each vertex's faces must form one fan (else it is a non-manifold vertex).
+
+    Corners of one vertex are joined across every interior edge at that vertex; a manifold
+    mesh has exactly one group of joined corners per vertex.
+    """
     tails, heads = half_edges(faces)
-    faces_per_vertex = np.bincount(faces.reshape(-1), minlength=n_verts)
-    directed = tails * n_verts + heads
-    twin = np.isin(directed, heads * n_verts + tails)
-    # Count each interior edge once per endpoint: half-edges with a twin, counted at tail.
-    interior_at_tail = np.bincount(tails[twin], minlength=n_verts)
-    surplus = faces_per_vertex - interior_at_tail
-    if (surplus > 1).any():
-        v = int(np.flatnonzero(surplus > 1)[0])
+    key = tails * n_verts + heads
+    twin_key = heads * n_verts + tails
+    order = np.argsort(key)
+    pos = np.searchsorted(key[order], twin_key)
+    pos = np.minimum(pos, len(key) - 1)
+    has_twin = key[order][pos] == twin_key
+    h = np.flatnonzero(has_twin)
+    twin = order[pos[has_twin]]
+    # Half-edge h = 3f + k starts at corner h; its twin ends at v, at the twin's next corner.
+    head_corner = (twin // 3) * 3 + (twin % 3 + 1) % 3
+    n_corners = len(key)
+    graph = sp.coo_matrix((np.ones(len(h)), (h, head_corner)), shape=(n_corners, n_corners))
+    n_fans, labels = connected_components(graph, directed=False)
+    if n_fans != n_verts:
+        fans_per_vertex = np.bincount(
+            tails[np.unique(labels, return_index=True)[1]], minlength=n_verts
+        )
+        v = int(np.argmax(fans_per_vertex))
         raise MeshError(
-            f"{name}: vertex {v} joins separate fans of faces (non-manifold vertex); split it"
+            f"{name}: vertex {v} joins {int(fans_per_vertex[v])} separate fans of faces"
+            " (non-manifold vertex); split it into one vertex per fan"
         )
 
 

@@ -69,6 +69,9 @@ def tau_weights(
 ) -> np.ndarray:
     """Chart blending weights tau_v^k, normalised over charts.
 
+    A cone vertex sits exactly on a pixel of the charts it is a cone of, so it takes its value
+    from those charts only (equal weights): the lift is exact there.
+
     Args:
         verts: template vertices, shape (V, 3).
         faces: shape (F, 3).
@@ -79,6 +82,11 @@ def tau_weights(
     """
     ring3d = vertex_ring_areas(verts, faces)
     tau = np.stack([flat_ring_areas(f, len(verts)) for f in flattenings]) / ring3d
+    is_cone = np.zeros(tau.shape, dtype=bool)
+    for k, flat in enumerate(flattenings):
+        is_cone[k, list(flat.cones)] = True
+    cone_columns = is_cone.any(axis=0)
+    tau[:, cone_columns] = is_cone[:, cone_columns]
     return tau / tau.sum(axis=0, keepdims=True)
 
 

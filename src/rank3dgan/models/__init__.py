@@ -1,5 +1,6 @@
 """Networks on multi-chart tensors: periodic layers, projection, landmark layer, G, D, E."""
 
+from rank3dgan.models.build import Models, build_models
 from rank3dgan.models.config import (
     MODEL_PRESETS,
     CriticConfig,
@@ -40,9 +41,11 @@ __all__ = [
     "LandmarkConsistency",
     "LandmarkStructure",
     "ModelConfig",
+    "Models",
     "PeriodicUpsample2x",
     "SymmetryProjection",
     "ZeroMean",
+    "build_models",
     "circular_conv",
     "count_parameters",
     "landmark_consensus",

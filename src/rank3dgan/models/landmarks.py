@@ -218,6 +218,8 @@ def solve_scale_translation(
     """
     batch = slot_values.shape[0]
     num_charts = structure.num_charts
+    if not 0 <= fixed_chart < num_charts:
+        raise ValueError(f"fixed_chart must be in [0, {num_charts}), got {fixed_chart}")
     p = slot_values.double()
     one_a = nn.functional.one_hot(structure.slot_chart[structure.pair_a], num_charts).double()
     one_b = nn.functional.one_hot(structure.slot_chart[structure.pair_b], num_charts).double()

@@ -1,0 +1,22 @@
+"""Data layer: mesh sources, pairwise comparisons and the dataset directory (DESIGN.md §3)."""
+
+from rank3dgan.data.dataset import Dataset, load_dataset
+from rank3dgan.data.errors import DatasetError, SourceError
+from rank3dgan.data.pairs import Pairs
+from rank3dgan.data.prepare import prepare_dataset, summary
+from rank3dgan.data.source import MeshSource, Structure, Template, get_source, source_names
+
+__all__ = [
+    "Dataset",
+    "DatasetError",
+    "MeshSource",
+    "Pairs",
+    "SourceError",
+    "Structure",
+    "Template",
+    "get_source",
+    "load_dataset",
+    "prepare_dataset",
+    "source_names",
+    "summary",
+]

@@ -1,0 +1,191 @@
+"""``prepare_dataset``: sample a source, make pairs, write a dataset directory atomically."""
+
+from __future__ import annotations
+
+import datetime
+import os
+import platform
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import rank3dgan
+from rank3dgan.data.dataset import FORMAT, VERSION, Dataset, DatasetWriter, load_dataset
+from rank3dgan.data.errors import DatasetError, SourceError
+from rank3dgan.data.pairs import TRAIN, make_pairs, split_given_pairs, split_meshes
+from rank3dgan.data.source import MeshSource, get_source
+
+# (meshes, pairs) as in the paper's Table 1 (bodies 15,000 / 5,000; faces 5,000 / 5,000).
+DEFAULT_COUNTS = {
+    "anny-body": (15000, 5000),
+    "anny-body-lite": (15000, 5000),
+    "anny-face": (5000, 5000),
+    "anny-arms": (5000, 5000),
+}
+DEFAULT_ATTRIBUTES = {"anny-face": ("happy",), "anny-arms": ("raised_arms",)}
+
+
+def prepare_dataset(
+    source: str | MeshSource,
+    out_dir: str | os.PathLike,
+    n_meshes: int | None = None,
+    n_pairs: int | None = None,
+    attributes: tuple[str, ...] | list[str] | None = None,
+    holdout: float = 0.1,
+    label_noise: float = 0.0,
+    seed: int = 0,
+    chart_size: int | None = None,
+    source_options: dict[str, Any] | None = None,
+    overwrite: bool = False,
+    batch: int = 512,
+    progress: Callable[[int, int], None] | None = None,
+) -> Dataset:
+    """Build a dataset directory from a mesh source.
+
+    Args:
+        source: a registered name (``anny-body``, ``anny-body-lite``, ``anny-face``,
+            ``anny-arms``, ``folder``, ``pca-npz``, ``bfm2009``, ``bfm2017``) or a source object.
+        out_dir: the directory to create (written to a temporary sibling, then renamed).
+        n_meshes: N (default per source, see `DEFAULT_COUNTS`; a folder uses all its meshes).
+        n_pairs: P (default per source; a folder uses all its CSV rows).
+        attributes: ranked attributes (default: the source's first; a folder: all in its CSV).
+        holdout: fraction of meshes, and of pairs, held out (pairs only among held-out meshes).
+        label_noise: fraction of the training labels flipped.
+        seed: seeds every random draw (same seed, same dataset, bit for bit).
+        chart_size: chart resolution recorded for training (default per source).
+        source_options: keyword options of the source (e.g. ``{"path": DIR}`` for folder).
+        overwrite: replace an existing `out_dir`.
+        batch: meshes generated per step.
+        progress: called as progress(done, total) after each batch.
+
+    Returns:
+        The written dataset, loaded and validated.
+    """
+    if isinstance(source, str):
+        name = source
+        src = get_source(source, **(source_options or {}))
+    else:
+        src, name = source, source.name
+    counts = DEFAULT_COUNTS.get(name, (None, None))
+    n_meshes = counts[0] if n_meshes is None else n_meshes
+    n_pairs = counts[1] if n_pairs is None else n_pairs
+    if attributes is None:
+        attributes = DEFAULT_ATTRIBUTES.get(
+            name, src.attribute_names[:1] if name in DEFAULT_COUNTS else ()
+        )
+    attributes = tuple(attributes)
+    if n_meshes is not None and n_meshes < 2:
+        raise SourceError(f"need at least 2 meshes, got {n_meshes}")
+    if n_pairs is not None and n_pairs < 0:
+        raise SourceError(f"number of pairs must be >= 0, got {n_pairs}")
+
+    seeds = np.random.SeedSequence(seed).spawn(3)
+    rng_sample, rng_split, rng_pairs = (np.random.default_rng(s) for s in seeds)
+    template = src.template()
+    samples = src.sample(n_meshes, attributes, rng_sample)
+    attributes = samples.attribute_names
+    n = len(samples.params)
+    n_verts = len(template.verts)
+    attr = samples.attributes.copy()
+    measure = getattr(src, "measure", None)
+
+    with DatasetWriter(out_dir, overwrite=overwrite) as writer:
+        verts = writer.open_verts(n, n_verts)
+        for s in range(0, n, batch):
+            chunk = src.vertices(samples.params[s : s + batch])
+            if chunk.shape != (len(chunk), n_verts, 3) or not np.isfinite(chunk).all():
+                raise DatasetError(f"source {name} gave bad meshes {chunk.shape} at index {s}")
+            verts[s : s + len(chunk)] = chunk
+            if measure is not None:
+                measured = measure(chunk, attributes)
+                fill = np.isnan(attr[s : s + len(chunk)])
+                attr[s : s + len(chunk)][fill] = measured[fill]
+            if progress is not None:
+                progress(min(s + batch, n), n)
+
+        mesh_split = split_meshes(n, holdout, rng_split)
+        dropped = 0
+        if samples.pairs is not None:
+            i, j, labels = samples.pairs
+            if n_pairs is not None and n_pairs < len(i):
+                keep = np.sort(rng_pairs.choice(len(i), n_pairs, replace=False))
+                i, j, labels = i[keep], j[keep], labels[keep]
+            pairs, dropped = split_given_pairs(i, j, labels, mesh_split, label_noise, rng_pairs)
+        else:
+            pairs = make_pairs(
+                samples.ends, attr, mesh_split, n_pairs, holdout, label_noise, rng_pairs
+            )
+
+        n_train = int((pairs.split == TRAIN).sum())
+        meta = {
+            "format": FORMAT,
+            "version": VERSION,
+            "source": name,
+            "source_options": {k: str(v) for k, v in (source_options or {}).items()},
+            "attribute_names": list(attributes),
+            "attribute_units": list(samples.attribute_units),
+            "param_names": list(samples.param_names),
+            "part_names": list(template.part_names),
+            "counts": {
+                "meshes": n,
+                "vertices": n_verts,
+                "faces": len(template.faces),
+                "pairs": len(pairs),
+                "pairs_train": n_train,
+                "pairs_holdout": len(pairs) - n_train,
+                "pairs_dropped_across_split": dropped,
+                "meshes_train": int((mesh_split == TRAIN).sum()),
+                "meshes_holdout": int((mesh_split != TRAIN).sum()),
+                "labels_flipped": int(pairs.flipped.sum()),
+            },
+            "seed": seed,
+            "holdout": holdout,
+            "label_noise": label_noise,
+            "chart_size": int(chart_size or template.chart_size),
+            "structure": template.structure.to_json(),
+            "sampling": samples.info,
+            "provenance": _provenance(name),
+        }
+        path = writer.commit(
+            template.verts, template.faces, attr, samples.params, pairs, mesh_split,
+            template.part_labels, meta,
+        )  # fmt: skip
+    return load_dataset(path)
+
+
+def _provenance(name: str) -> dict[str, Any]:
+    out = {
+        "rank3dgan": rank3dgan.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "created_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+    }
+    if name.startswith("anny"):
+        from rank3dgan.data.anny_model import anny_version
+
+        out["anny"] = anny_version()
+        out["anny_license"] = "Apache-2.0 code, CC0 MakeHuman assets"
+    return out
+
+
+def summary(ds: Dataset) -> str:
+    """A few lines describing a dataset (for the CLI)."""
+    c = ds.meta["counts"]
+    lines = [
+        f"{ds.path}: {ds.meta['source']}, {c['meshes']} meshes x {c['vertices']} vertices "
+        f"({c['meshes_holdout']} held out)",
+        f"attributes: {', '.join(ds.attribute_names)}; pairs {c['pairs']} "
+        f"({c['pairs_train']} train, {c['pairs_holdout']} holdout, {c['labels_flipped']} "
+        "labels flipped)",
+        f"structure: {len(ds.structure.landmarks)} landmarks, {len(ds.structure.groups)} "
+        f"{ds.structure.kind} charts at {ds.chart_size}^2; content hash "
+        f"{ds.meta['content_hash'][:12]}",
+    ]
+    return "\n".join(lines)
+
+
+def dataset_size_bytes(path: str | os.PathLike) -> int:
+    """Total bytes of a dataset directory."""
+    return sum(p.stat().st_size for p in Path(path).iterdir())

@@ -1,0 +1,100 @@
+import numpy as np
+import pytest
+
+from rank3dgan.data.errors import SourceError
+from rank3dgan.data.pairs import (
+    HOLDOUT,
+    TRAIN,
+    add_label_noise,
+    make_pairs,
+    split_given_pairs,
+    split_meshes,
+)
+from rank3dgan.data.sampling import sample_at_ends, sample_ends
+
+
+def _data(n=600, a=2, seed=0):
+    rng = np.random.default_rng(seed)
+    ends = sample_ends(rng, n, a)
+    return ends, sample_at_ends(rng, ends)
+
+
+@pytest.mark.parametrize("n_attr", [1, 2, 3])
+def test_labels_follow_ground_truth_and_ends(n_attr):
+    ends, attrs = _data(a=n_attr)
+    rng = np.random.default_rng(1)
+    split = split_meshes(len(ends), 0.2, rng)
+    pairs = make_pairs(ends, attrs, split, 500, 0.2, 0.0, rng)
+    ai, aj = attrs[pairs.i], attrs[pairs.j]
+    compared = pairs.labels >= 0
+    assert compared.any(axis=1).all()  # every pair compares something
+    # with 600 meshes every end pattern exists: every pair compares every attribute
+    assert compared.all()
+    np.testing.assert_array_equal(pairs.labels == 1, compared & (ai > aj))
+    assert (ends[pairs.i] == -ends[pairs.j])[compared].all()  # opposite ends
+    # order is random: labels are balanced
+    assert 0.4 < (pairs.labels[compared] == 1).mean() < 0.6
+    # distinct unordered pairs
+    keys = {(min(a, b), max(a, b)) for a, b in zip(pairs.i, pairs.j, strict=True)}
+    assert len(keys) == len(pairs)
+
+
+def test_holdout_pairs_use_only_holdout_meshes():
+    ends, attrs = _data()
+    rng = np.random.default_rng(2)
+    split = split_meshes(len(ends), 0.25, rng)
+    assert split.sum() == 150
+    pairs = make_pairs(ends, attrs, split, 400, 0.25, 0.0, rng)
+    assert (pairs.split == HOLDOUT).sum() == 100
+    for s in (TRAIN, HOLDOUT):
+        sel = pairs.split == s
+        assert (split[pairs.i[sel]] == s).all() and (split[pairs.j[sel]] == s).all()
+
+
+def test_label_noise_flips_exact_fraction_of_training_labels_only():
+    ends, attrs = _data()
+    rng = np.random.default_rng(3)
+    split = split_meshes(len(ends), 0.2, rng)
+    clean = make_pairs(ends, attrs, split, 500, 0.2, 0.0, np.random.default_rng(4))
+    noisy = make_pairs(ends, attrs, split, 500, 0.2, 0.15, np.random.default_rng(4))
+    train = noisy.split == TRAIN
+    n_compared = (clean.labels[train] >= 0).sum()
+    assert noisy.flipped.sum() == round(0.15 * n_compared)
+    assert not noisy.flipped[~train].any()
+    np.testing.assert_array_equal(noisy.labels != clean.labels, noisy.flipped)
+    np.testing.assert_array_equal(noisy.labels[noisy.flipped], 1 - clean.labels[noisy.flipped])
+
+
+def test_noise_never_touches_uncompared_labels():
+    labels = np.array([[1, -1], [0, -1], [-1, 1]], np.int8)
+    noisy, flipped = add_label_noise(labels, np.ones(3, bool), 1.0, np.random.default_rng(0))
+    np.testing.assert_array_equal(noisy, [[0, -1], [1, -1], [-1, 0]])
+    assert flipped.sum() == 3
+
+
+def test_pairs_reproduce_with_seed():
+    ends, attrs = _data()
+    split = split_meshes(len(ends), 0.1, np.random.default_rng(9))
+    a = make_pairs(ends, attrs, split, 200, 0.1, 0.1, np.random.default_rng(7))
+    b = make_pairs(ends, attrs, split, 200, 0.1, 0.1, np.random.default_rng(7))
+    for k in ("i", "j", "labels", "split", "flipped"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+
+
+def test_refuses_subsets_missing_an_end():
+    ends = np.ones((10, 1), np.int8)
+    with pytest.raises(SourceError, match="both ends"):
+        make_pairs(ends, np.ones((10, 1)), np.zeros(10, np.uint8), 5, 0.0, 0.0,
+                   np.random.default_rng(0))  # fmt: skip
+    with pytest.raises(SourceError, match="holdout"):
+        split_meshes(10, 1.0, np.random.default_rng(0))
+
+
+def test_given_pairs_drop_pairs_across_the_split():
+    split = np.array([0, 0, 1, 1], np.uint8)
+    i, j = np.array([0, 0, 2, 1]), np.array([1, 2, 3, 3])
+    labels = np.array([[1], [0], [1], [1]], np.int8)
+    pairs, dropped = split_given_pairs(i, j, labels, split, 0.0, np.random.default_rng(0))
+    assert dropped == 2
+    np.testing.assert_array_equal(pairs.i, [0, 2])
+    np.testing.assert_array_equal(pairs.split, [0, 1])

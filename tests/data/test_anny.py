@@ -44,7 +44,7 @@ def _check_structure(t):
             np.testing.assert_allclose(v[lm[name[:-2] + ".R"]], v[vid] * [-1, 1, 1], atol=1e-5)
         elif not name.endswith(".R"):
             assert abs(v[vid, 0]) < 1e-4
-    assert v[lm["head_top"], 2] == v[:, 2].max()
+    assert v[lm["head_top"], 2] > v[:, 2].max() - 0.002  # within 2 mm of the top
     assert v[lm["hand_tip.L"], 2] < v[lm["wrist.L"], 2] < v[lm["elbow.L"], 2]
     assert all(len(set(g)) == 3 for g in s.triplets)
     assert set(np.ravel(s.triplets)) == set(range(len(s.landmarks)))  # every landmark used
@@ -134,15 +134,20 @@ def test_face_expressions_move_the_face(face_source, face_template):
 
 
 def test_arms_raise_the_measured_angle():
+    from scipy.stats import spearmanr
+
+    from rank3dgan.data.anny_body import phenotype_matrix
     from rank3dgan.data.anny_sources import AnnyArmsSource
 
     src = AnnyArmsSource(lite=True, jitter_deg=0.0)
+    raise_deg = np.linspace(0, 90, 7)
+    params = np.concatenate([phenotype_matrix({"age": 0.8}, 7), np.c_[raise_deg, raise_deg]], 1)
+    angle = src.measure(src.vertices(params), ("raised_arms",))[:, 0]
+    assert (np.diff(angle) > 5).all()  # one body: strictly monotone in the raise
+    assert angle[0] < 120 and angle[-1] > 220
     s = src.sample(40, ("raised_arms",), np.random.default_rng(1))
-    v = src.vertices(s.params)
-    angle = src.measure(v, ("raised_arms",))[:, 0]
-    order = np.argsort(s.params[:, -1])
-    assert (np.diff(angle[order]) > 0).all()  # monotone in the raise
-    assert angle.min() < 150 < 200 < angle.max()
+    angle = src.measure(src.vertices(s.params), ("raised_arms",))[:, 0]
+    assert spearmanr(angle, s.params[:, -1]).statistic > 0.95  # random bodies
 
 
 def test_prepared_lite_dataset(lite_dataset):

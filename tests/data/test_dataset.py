@@ -49,9 +49,10 @@ def test_contents(pca_dataset):
 
 
 def test_same_seed_same_content(pca_dataset, tmp_path):
+    opts = {"path": pca_dataset.meta["sampling"]["file"]}
     ds2 = prepare_dataset(
         "pca-npz", tmp_path / "again", n_meshes=200, n_pairs=150, attributes=("pc0", "pc2"),
-        holdout=0.2, label_noise=0.1, seed=5, source_options={"path": pca_dataset.meta["sampling"]["file"]},
+        holdout=0.2, label_noise=0.1, seed=5, source_options=opts,
     )  # fmt: skip
     assert ds2.meta["files"] == pca_dataset.meta["files"]
     assert ds2.meta["content_hash"] == pca_dataset.meta["content_hash"]

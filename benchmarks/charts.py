@@ -1,0 +1,117 @@
+"""Benchmark the geometry core: flattening, rasterising, W @ verts, lift, round-trip error.
+
+Prints one JSON object. ``--quick`` runs only the 10k-vertex sphere with 3 timing repeats.
+
+    .venv/bin/python benchmarks/charts.py [--quick] [--solver auto|scipy|cholmod]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import numpy as np
+import trimesh
+
+from rank3dgan.charts.multichart import flatten_structure
+from rank3dgan.charts.roundtrip import roundtrip
+from rank3dgan.charts.structure import ChartStructure
+from rank3dgan.geometry.flatten import MeshFlattener
+from rank3dgan.geometry.operators import apply_lift, apply_sampling, lift_matrix, sampling_matrix
+from rank3dgan.geometry.raster import HAVE_NUMBA, rasterize
+
+
+def test_sphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
+    """Bumpy icosphere stretched 2.5x in x (as in notes/geometry.md)."""
+    mesh = trimesh.creation.icosphere(subdivisions)
+    v = np.asarray(mesh.vertices)
+    v = v * (1 + 0.1 * np.sin(3 * v[:, [0]]) * np.cos(2 * v[:, [1]])) * np.array([2.5, 1, 1])
+    return v, np.asarray(mesh.faces, dtype=np.int64)
+
+
+def icosahedral_structure(verts: np.ndarray, n_charts: int) -> ChartStructure:
+    """12 landmarks at the icosahedron's directions; charts from its faces (rigid)."""
+    ico = trimesh.creation.icosahedron()
+    directions = np.asarray(ico.vertices)
+    unit = verts / np.linalg.norm(verts, axis=1, keepdims=True)
+    landmarks = [int(np.argmax(unit @ d)) for d in directions]
+    return ChartStructure(landmarks, [tuple(int(i) for i in f) for f in ico.faces[:n_charts]])
+
+
+def timed(fn, repeats: int) -> tuple[float, object]:
+    best, out = np.inf, None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t)
+    return best, out
+
+
+def bench_mesh(subdivisions: int, n_charts: int, n: int, solver: str, repeats: int) -> dict:
+    verts, faces = test_sphere(subdivisions)
+    structure = icosahedral_structure(verts, n_charts)
+    flattener = MeshFlattener(faces, len(verts), solver)
+    t = time.perf_counter()
+    flats = flatten_structure(verts, structure, flattener)  # includes the one-time analysis
+    first_mesh = time.perf_counter() - t
+    # A second mesh of the same connectivity reuses the analysis.
+    other = verts * 1.01
+    per_mesh, _ = timed(lambda: flatten_structure(other, structure, flattener), repeats)
+    rasterize(flats[0].corners, "sphere", n)  # compile the kernel
+    raster, _ = timed(lambda: [rasterize(f.corners, "sphere", n) for f in flats], repeats)
+    w = sampling_matrix(faces, flats, n, len(verts))
+    x32 = verts.astype(np.float32)
+    w32 = w.astype(np.float32)
+    apply_per_mesh, _ = timed(lambda: apply_sampling(w32, x32, n), max(repeats, 20))
+    batch = np.stack([x32] * 64)
+    apply_batch, _ = timed(lambda: apply_sampling(w32, batch, n), repeats)
+    lift = lift_matrix(verts, faces, flats, n, smooth_cones=np.asarray(structure.landmarks))
+    lift32 = lift.astype(np.float32)
+    charts = apply_sampling(w32, batch, n)
+    lift_1, _ = timed(lambda: apply_lift(lift32, charts[0]), max(repeats, 20))
+    lift_64, _ = timed(lambda: apply_lift(lift32, charts), repeats)
+    report = roundtrip(verts, faces, structure, n, solver=solver)
+    diag = float(np.linalg.norm(verts.max(0) - verts.min(0)))
+    flatten_per_chart = per_mesh / n_charts
+    w_per_chart = apply_per_mesh / n_charts
+    return {
+        "n_verts": int(len(verts)),
+        "n_charts": n_charts,
+        "size": n,
+        "solver": flattener.backend,
+        "flatten_first_mesh_s": first_mesh,
+        "flatten_per_mesh_s": per_mesh,
+        "flatten_per_chart_ms": 1e3 * flatten_per_chart,
+        "raster_per_chart_ms": 1e3 * raster / n_charts,
+        "w_apply_per_chart_ms": 1e3 * w_per_chart,
+        "w_apply_batch64_per_mesh_ms": 1e3 * apply_batch / 64,
+        "speedup_w_vs_flatten_plus_raster": (flatten_per_chart + raster / n_charts) / w_per_chart,
+        "lift_batch1_ms": 1e3 * lift_1,
+        "lift_batch64_per_mesh_ms": 1e3 * lift_64 / 64,
+        "roundtrip_mean_over_diag": report["mean_mm"] / 1000 / diag,
+        "roundtrip_max_over_diag": report["max_mm"] / 1000 / diag,
+        "roundtrip_flips": report["flipped_triangles"],
+        "rigid": report["rigid"],
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="10k sphere only, fewer repeats")
+    parser.add_argument("--solver", default="auto", choices=("auto", "scipy", "cholmod"))
+    parser.add_argument("--size", type=int, default=64)
+    args = parser.parse_args()
+    repeats = 2 if args.quick else 3
+    subdivisions = (5,) if args.quick else (5, 6)
+    results = {
+        "machine": {"platform": platform.platform(), "processor": platform.processor()},
+        "numba": HAVE_NUMBA,
+        "meshes": [bench_mesh(s, 16, args.size, args.solver, repeats) for s in subdivisions],
+    }
+    print(json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pytest
+
 from testmeshes import OCTA_TRIPLETS, bumpy_sphere, disk_patch, extreme_landmarks
 
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import trimesh
 from PIL import Image
+
 from testmeshes import OCTA_TRIPLETS, bumpy_sphere, disk_patch, extreme_landmarks
 
 TRIPLETS = [",".join(map(str, t)) for t in OCTA_TRIPLETS]

@@ -5,12 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from testmeshes import bumpy_sphere, extreme_landmarks
 
 from rank3dgan.geometry.cut import MeshTopology, shortest_path
 from rank3dgan.geometry.flatten import MeshFlattener
 from rank3dgan.geometry.laplacian import corner_cotangents, cotan_laplacian, edge_weights
 from rank3dgan.geometry.mesh import MeshError
+
+from testmeshes import bumpy_sphere, extreme_landmarks
 
 
 def slow_laplacian(verts, faces, min_weight):
@@ -99,7 +100,9 @@ def test_edges_agree_across_faces_up_to_seam_rotation(jittered, flat):
     heads = np.roll(f, -1, 1).reshape(-1)
     corners = flat.corners.reshape(-1)
     head_corners = np.roll(flat.corners, -1, 1).reshape(-1)
-    vector = {(int(t), int(h)): corners[i] - head_corners[i] for i, (t, h) in enumerate(zip(tails, heads))}
+    vector = {
+        (int(t), int(h)): corners[i] - head_corners[i] for i, (t, h) in enumerate(zip(tails, heads))
+    }
     path = flat.cut.tolist()
     cut_edges = {frozenset(e) for e in zip(path[:-1], path[1:])}
     ratios = []

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from testmeshes import bumpy_sphere
 
 from rank3dgan.charts.multichart import build_chart_operators
 from rank3dgan.charts.symmetry import reflect_disk, rotate_sphere
@@ -13,6 +12,8 @@ from rank3dgan.geometry.flatten import MeshFlattener
 from rank3dgan.geometry.operators import apply_lift, apply_sampling, sampling_matrix
 from rank3dgan.geometry.raster import HAVE_NUMBA, rasterize, rasterize_numpy
 from rank3dgan.geometry.torch_ops import lift_charts, sample_charts, to_torch_sparse
+
+from testmeshes import bumpy_sphere
 
 
 @pytest.fixture(scope="module")
@@ -138,6 +139,7 @@ def test_lift_rows_sum_to_one_and_reproduce_affine_fields(sphere_mesh, sphere_st
 def test_roundtrip_error_shrinks_with_grid_size():
     from rank3dgan.charts.roundtrip import roundtrip
     from rank3dgan.charts.structure import ChartStructure
+
     from testmeshes import OCTA_TRIPLETS, extreme_landmarks
 
     v, f = bumpy_sphere(4)

@@ -58,8 +58,6 @@ def fit_scale_translation(
     return values[:k_total], values[k_total:].reshape(k_total, 3)
 
 
-def apply_scale_translation(
-    charts: np.ndarray, scale: np.ndarray, shift: np.ndarray
-) -> np.ndarray:
+def apply_scale_translation(charts: np.ndarray, scale: np.ndarray, shift: np.ndarray) -> np.ndarray:
     """``scale_k * chart_k + shift_k`` for every chart; charts (K, 3, n, n) -> same shape."""
     return scale[:, None, None, None] * charts + shift[:, :, None, None]

@@ -49,7 +49,9 @@ def _swap_last(x: Any) -> Any:
 
 def _check_square(x: Any) -> int:
     if x.shape[-1] != x.shape[-2]:
-        raise ValueError(f"charts must be square in their last two axes, got shape {tuple(x.shape)}")
+        raise ValueError(
+            f"charts must be square in their last two axes, got shape {tuple(x.shape)}"
+        )
     return int(x.shape[-1])
 
 

@@ -54,7 +54,8 @@ def load_mesh(path: str | Path) -> Mesh:
         raise MeshError(f"{path}: no such file; give the path of an OBJ, PLY or OFF mesh")
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise MeshError(
-            f"{path}: unsupported mesh format {path.suffix!r}; use one of {', '.join(MESH_SUFFIXES)}"
+            f"{path}: unsupported mesh format {path.suffix!r};"
+            f" use one of {', '.join(MESH_SUFFIXES)}"
         )
     import trimesh
 
@@ -79,8 +80,8 @@ def _check_arrays(verts: np.ndarray, faces: np.ndarray, name: str) -> None:
     if not np.isfinite(verts).all():
         bad = np.flatnonzero(~np.isfinite(verts).all(axis=1))
         raise MeshError(
-            f"{name}: {len(bad)} vertices have NaN or infinite coordinates (first: vertex {bad[0]});"
-            " repair or remove them"
+            f"{name}: {len(bad)} vertices have NaN or infinite coordinates"
+            f" (first: vertex {bad[0]}); repair or remove them"
         )
     if faces.size and (faces.min() < 0 or faces.max() >= len(verts)):
         raise MeshError(f"{name}: faces refer to vertex ids outside 0..{len(verts) - 1}")

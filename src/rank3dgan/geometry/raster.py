@@ -59,9 +59,7 @@ def _pixel_coords(corners: np.ndarray, kind: str, n: int) -> tuple[np.ndarray, n
     return (flat.real + 3.0) * scale, (flat.imag + 3.0) * scale
 
 
-def _finish(
-    face: np.ndarray, bary: np.ndarray, n_faces: int
-) -> tuple[np.ndarray, np.ndarray]:
+def _finish(face: np.ndarray, bary: np.ndarray, n_faces: int) -> tuple[np.ndarray, np.ndarray]:
     """Check coverage, map copy triangles to faces, clean barycentric coordinates."""
     if (face < 0).any():
         raise RuntimeError(

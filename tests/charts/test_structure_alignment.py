@@ -32,7 +32,9 @@ def test_structure_errors():
 def test_landmark_pixels_of_a_triplet():
     s = ChartStructure((10, 20, 30), ((0, 1, 2),))
     assert s.landmark_pixels(8).tolist() == [[0, 0, 4, 4], [1, 0, 0, 0], [2, 0, 4, 0], [2, 0, 0, 4]]
-    assert ChartStructure.from_dict(s.to_dict()) == s
+    assert ChartStructure.from_json(s.to_json()) == ChartStructure(
+        s.landmarks, s.charts, s.landmark_names
+    )
 
 
 def test_rigidity_rank(sphere_mesh, sphere_structure):

@@ -166,23 +166,82 @@ class ChartStructure:
         rank = int((s > s[0] * 1e-9).sum()) if len(s) else 0
         return rank, full
 
-    def to_dict(self) -> dict:
-        """JSON-friendly form (``landmarks``, ``charts``, ``names``, ``kind``)."""
-        out = {"kind": self.kind, "landmarks": list(self.landmarks)}
-        out["charts"] = [list(c) for c in self.charts]
-        if self.names is not None:
-            out["names"] = list(self.names)
-        return out
+    @property
+    def landmark_names(self) -> tuple[str, ...]:
+        """Landmark names (``l0``, ``l1``, ... when none were given), length P."""
+        return (
+            self.names
+            if self.names is not None
+            else tuple(f"l{k}" for k in range(len(self.landmarks)))
+        )
+
+    @property
+    def groups(self) -> tuple[tuple[int, ...], ...]:
+        """The charts' landmark indices (triplets or the quadruplet)."""
+        return self.charts
+
+    @property
+    def triplets(self) -> tuple[tuple[int, ...], ...]:
+        """The sphere charts' triplets (empty for a disk structure)."""
+        return self.charts if self.kind == SPHERE else ()
+
+    @property
+    def quadruplets(self) -> tuple[tuple[int, ...], ...]:
+        """The disk chart's quadruplet (empty for a sphere structure)."""
+        return self.charts if self.kind == DISK else ()
+
+    def group_vertex_ids(self) -> np.ndarray:
+        """Vertex ids of every chart's cones, shape (K, 3) or (K, 4)."""
+        return np.asarray(self.landmarks, dtype=np.int64)[np.asarray(self.charts, dtype=np.int64)]
+
+    def to_json(self) -> dict:
+        """JSON-friendly form (stored in ``dataset.json`` and checkpoints)."""
+        return {
+            "kind": self.kind,
+            "landmark_names": list(self.landmark_names),
+            "landmarks": list(self.landmarks),
+            "triplets": [list(t) for t in self.triplets],
+            "quadruplets": [list(q) for q in self.quadruplets],
+        }
 
     @classmethod
-    def from_dict(cls, data: dict) -> ChartStructure:
-        """Inverse of :meth:`to_dict`."""
-        names = data.get("names")
-        return cls(
-            tuple(data["landmarks"]),
-            tuple(tuple(c) for c in data["charts"]),
-            tuple(names) if names is not None else None,
+    def from_json(cls, data: dict) -> ChartStructure:
+        """Inverse of :meth:`to_json`."""
+        try:
+            charts = data.get("triplets") or data.get("quadruplets") or data["charts"]
+            names = data.get("landmark_names")
+            return cls(
+                tuple(data["landmarks"]),
+                tuple(tuple(c) for c in charts),
+                tuple(names) if names is not None else None,
+            )
+        except (KeyError, TypeError) as exc:
+            raise StructureError(f"malformed structure record ({exc!r})") from None
+
+    @classmethod
+    def from_names(
+        cls, landmarks: dict[str, int], groups: Sequence[Sequence[str]], kind: str | None = None
+    ) -> ChartStructure:
+        """Build from named landmarks and charts given as lists of names.
+
+        Args:
+            landmarks: name -> vertex id, in landmark order.
+            groups: charts as landmark names (3 each for sphere charts, 4 for a disk chart).
+            kind: expected kind; checked against the group sizes when given.
+        """
+        names = tuple(landmarks)
+        index = {n: k for k, n in enumerate(names)}
+        unknown = sorted({n for g in groups for n in g} - set(index))
+        if unknown:
+            raise StructureError(f"charts use unknown landmark names {unknown}")
+        out = cls(
+            tuple(int(landmarks[n]) for n in names),
+            tuple(tuple(index[n] for n in g) for g in groups),
+            names,
         )
+        if kind is not None and out.kind != kind:
+            raise StructureError(f"structure declared {kind!r} but its charts make it {out.kind}")
+        return out
 
 
 def parse_charts(specs: Sequence[str]) -> tuple[tuple[int, ...], ...]:

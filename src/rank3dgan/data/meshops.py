@@ -12,37 +12,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 
+from rank3dgan.geometry.mesh import boundary_loops
 
-def boundary_loops(faces: np.ndarray) -> list[np.ndarray]:
-    """Ordered boundary loops of an oriented manifold triangle mesh.
-
-    Args:
-        faces: (F, 3) int vertex ids, consistently oriented.
-
-    Returns:
-        One (L,) int array per loop, in the direction of the boundary half-edges (the faces'
-        own orientation), starting at the loop's smallest vertex id; loops sorted by that id.
-    """
-    half = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])  # (3F, 2)
-    n = int(faces.max()) + 1
-    key = half[:, 0] * n + half[:, 1]
-    twin = half[:, 1] * n + half[:, 0]
-    boundary = half[~np.isin(key, twin)]  # half-edges without a twin
-    nxt = dict(zip(boundary[:, 0].tolist(), boundary[:, 1].tolist(), strict=True))
-    loops = []
-    seen: set[int] = set()
-    for start in sorted(nxt):
-        if start in seen:
-            continue
-        loop = [start]
-        seen.add(start)
-        v = nxt[start]
-        while v != start:
-            loop.append(v)
-            seen.add(v)
-            v = nxt[v]
-        loops.append(np.asarray(loop, dtype=np.int64))
-    return loops
+__all__ = ["boundary_loops", "cut_and_fill", "fan_faces", "geodesic_distance", "Submesh"]
 
 
 def fan_faces(loop: np.ndarray, center: int) -> np.ndarray:

@@ -14,70 +14,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from rank3dgan.charts.structure import ChartStructure as Structure
 from rank3dgan.data.errors import SourceError
-
-
-@dataclass(frozen=True)
-class Structure:
-    """Landmarks and the landmark groups that define the charts.
-
-    Sphere-type charts use triplets (middle element = the π-cone); a disk-type chart uses one
-    quadruplet of boundary landmarks in boundary order.
-    """
-
-    landmark_names: tuple[str, ...]
-    """(L,) names, e.g. ``"hand_tip.L"``."""
-    landmarks: tuple[int, ...]
-    """(L,) template vertex ids."""
-    triplets: tuple[tuple[int, int, int], ...] = ()
-    """(K, 3) indices into `landmarks`, for sphere-type charts."""
-    quadruplets: tuple[tuple[int, int, int, int], ...] = ()
-    """(K, 4) indices into `landmarks`, for disk-type charts."""
-
-    @property
-    def kind(self) -> str:
-        """``"sphere"`` or ``"disk"``."""
-        return "disk" if self.quadruplets else "sphere"
-
-    @property
-    def groups(self) -> tuple[tuple[int, ...], ...]:
-        """The triplets or the quadruplets."""
-        return self.quadruplets or self.triplets
-
-    def group_vertex_ids(self) -> np.ndarray:
-        """(K, 3) or (K, 4) template vertex ids of the groups."""
-        return np.asarray(self.landmarks, dtype=np.int64)[np.asarray(self.groups, dtype=np.int64)]
-
-    def to_json(self) -> dict[str, Any]:
-        """A JSON-able dict (the form stored in dataset.json)."""
-        return {
-            "kind": self.kind,
-            "landmark_names": list(self.landmark_names),
-            "landmarks": list(self.landmarks),
-            "triplets": [list(t) for t in self.triplets],
-            "quadruplets": [list(q) for q in self.quadruplets],
-        }
-
-    @staticmethod
-    def from_json(d: dict[str, Any]) -> Structure:
-        """Inverse of `to_json`."""
-        return Structure(
-            landmark_names=tuple(d["landmark_names"]),
-            landmarks=tuple(int(x) for x in d["landmarks"]),
-            triplets=tuple(tuple(int(x) for x in t) for t in d.get("triplets", [])),
-            quadruplets=tuple(tuple(int(x) for x in q) for q in d.get("quadruplets", [])),
-        )
-
-    @staticmethod
-    def from_names(landmarks: dict[str, int], groups: list[list[str]], kind: str) -> Structure:
-        """Build from named landmarks and groups of names."""
-        names = tuple(landmarks)
-        index = {n: k for k, n in enumerate(names)}
-        ids = tuple(tuple(index[n] for n in g) for g in groups)
-        ids_lm = tuple(int(landmarks[n]) for n in names)
-        if kind == "disk":
-            return Structure(names, ids_lm, quadruplets=ids)  # type: ignore[arg-type]
-        return Structure(names, ids_lm, triplets=ids)  # type: ignore[arg-type]
 
 
 def load_structure_file(name: str) -> tuple[Structure, dict[str, Any]]:

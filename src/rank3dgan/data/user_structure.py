@@ -56,6 +56,4 @@ def structure_from_arrays(
     names = tuple(f"l{k}" for k in range(len(landmarks)))
     lm = tuple(int(x) for x in landmarks)
     g = tuple(tuple(int(x) for x in row) for row in groups)
-    if groups.shape[1] == 4:
-        return Structure(names, lm, quadruplets=g)  # type: ignore[arg-type]
-    return Structure(names, lm, triplets=g)  # type: ignore[arg-type]
+    return Structure(lm, g, names)

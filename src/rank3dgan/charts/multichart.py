@@ -18,6 +18,7 @@ from rank3dgan.charts.structure import ChartStructure, StructureError
 from rank3dgan.geometry.flatten import Flattening, MeshFlattener
 from rank3dgan.geometry.mesh import boundary_loops, validate_landmarks, validate_mesh
 from rank3dgan.geometry.operators import (
+    DEFAULT_TAU_POWER,
     apply_lift,
     apply_sampling,
     chart_density,
@@ -148,6 +149,7 @@ def build_chart_operators(
     solver: str = "auto",
     flattener: MeshFlattener | None = None,
     name: str = "mesh",
+    tau_power: float = DEFAULT_TAU_POWER,
 ) -> ChartOperators:
     """Flatten a template for every chart of a structure and build W and L.
 
@@ -159,6 +161,7 @@ def build_chart_operators(
         solver: sparse backend for flattening.
         flattener: reuse a flattener (and its analysis) of the same connectivity.
         name: used in error messages.
+        tau_power: exponent of the chart blending weights in L.
 
     Returns:
         The operators.
@@ -173,9 +176,9 @@ def build_chart_operators(
     t1 = time.perf_counter()
     sampling = sampling_matrix(faces, flats, size, len(verts))
     t2 = time.perf_counter()
-    lift = lift_matrix(verts, faces, flats, size)
+    lift = lift_matrix(verts, faces, flats, size, tau_power=tau_power)
     landmarks = np.asarray(structure.landmarks)
-    lift_generated = lift_matrix(verts, faces, flats, size, smooth_cones=landmarks)
+    lift_generated = lift_matrix(verts, faces, flats, size, landmarks, tau_power)
     t3 = time.perf_counter()
     return ChartOperators(
         structure=structure,

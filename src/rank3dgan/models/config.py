@@ -37,6 +37,9 @@ class GeneratorConfig:
     global_scale: bool = False
     """Also output per-chart log-scales (B, K), so global size (e.g. height) is learnable
     under per-mesh chart normalisation; the critic then sees them as extra input channels."""
+    zero_mean: bool = True
+    """End with the zero-mean layer (reference). Off when real charts keep their per-mesh
+    offsets, as under dataset-level normalisation (DESIGN.md §4)."""
 
     def __post_init__(self) -> None:
         _check_sizes(self.chart_size, self.widths, "generator")

@@ -1,7 +1,7 @@
 """Generator G(z, r) of Rank3DGAN (DESIGN.md §4; reference-code.md §2.1).
 
 Linear(latent + A -> 4*4*w0) -> w0 x 4 x 4 -> [3x3 conv] x base_convs -> blocks
-[up x2, conv, conv] -> 1x1 conv to 3K -> projection -> landmark consistency -> zero-mean.
+[up x2, conv, conv] -> 1x1 conv to 3K -> projection -> landmark consistency -> zero-mean (optional).
 ReLU everywhere, no normalisation layers, every 3x3 conv circular.
 """
 
@@ -86,7 +86,7 @@ class Generator(nn.Module):
             self.landmarks = LandmarkConsistency(
                 structure, config.landmark_gamma, chart_std, config.landmark_start_epoch
             )
-        self.zero_mean = ZeroMean()
+        self.zero_mean = ZeroMean() if config.zero_mean else nn.Identity()
         reference_init_(self)
 
     def set_epoch(self, epoch: int) -> None:

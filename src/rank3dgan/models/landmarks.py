@@ -137,6 +137,23 @@ class LandmarkStructure(nn.Module):
             "slots_per_landmark", torch.tensor(slots_per_landmark), persistent=False
         )
 
+    @classmethod
+    def from_chart_structure(cls, structure: object, chart_size: int) -> LandmarkStructure:
+        """Index tables of a :class:`rank3dgan.charts.structure.ChartStructure` at size n.
+
+        Args:
+            structure: a ChartStructure (anything with ``landmark_pixels(n)`` -> (M, 4) rows of
+                (landmark, chart, row, col) and ``n_charts``).
+            chart_size: n.
+
+        Returns:
+            The landmark structure.
+        """
+        pixels: dict[int, list[Occurrence]] = {}
+        for landmark, k, row, col in structure.landmark_pixels(chart_size).tolist():
+            pixels.setdefault(landmark, []).append((k, row, col))
+        return cls(pixels, structure.n_charts, chart_size)
+
     @staticmethod
     def _check_connected(num_charts: int, edges: list[tuple[int, int]]) -> None:
         parent = list(range(num_charts))

@@ -34,7 +34,7 @@ def run_roundtrip_demo(out: Path = OUT) -> list[dict]:
         report = roundtrip(template.verts, template.faces, template.structure, size, name=name)
         ops = build_chart_operators(template.verts, template.faces, template.structure, size)
         png = out / f"{name}-charts.png"
-        save_chart_png(ops.sample(template.verts), png)
+        save_chart_png(ops.sample(template.verts), png, per_chart=True)
         report["charts_png"] = str(png)
         reports.append(report)
         print(

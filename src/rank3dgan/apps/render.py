@@ -13,13 +13,14 @@ into candidate fragments with ``np.repeat``, barycentric coordinates decide cove
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from rank3dgan.atomic import atomic_path
 
 VIEWS = ("front", "back", "left", "right", "side")
 """View names; ``side`` means ``left``: the camera on the body's left, profile facing image left."""
@@ -496,17 +497,6 @@ def save_png(image: Any, path: str | os.PathLike[str]) -> Path:
             f"got {image.dtype} {image.shape}"
         )
     path = Path(path)
-    folder = path.parent
-    if not folder.is_dir():
-        raise FileNotFoundError(f"cannot write {path}: folder {folder} does not exist")
-    handle, temp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            Image.fromarray(image).save(stream, format="PNG")
-        os.chmod(temp_name, 0o644)  # mkstemp makes 0600; a picture is for everyone to read
-        os.replace(temp_name, path)
-    except BaseException:
-        if os.path.exists(temp_name):
-            os.unlink(temp_name)
-        raise
+    with atomic_path(path, suffix=".tmp") as tmp:
+        Image.fromarray(image).save(tmp, format="PNG")
     return path

@@ -59,7 +59,7 @@ def write_charts(
     if png is not None:
         from rank3dgan.charts.picture import save_chart_png
 
-        save_chart_png(charts, png)
+        save_chart_png(charts, png, per_chart=True)
         summary["png"] = str(png)
     return summary
 

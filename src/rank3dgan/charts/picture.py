@@ -8,11 +8,12 @@ white separators and enlarged by nearest neighbour so that even 32 x 32 charts a
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from rank3dgan.atomic import atomic_path
 
 MIN_TILE_PIXELS = 96
 """Default enlargement makes every chart at least this many pixels on a side."""
@@ -32,7 +33,11 @@ def _check_charts(charts: Any) -> np.ndarray:
 
 
 def chart_picture(
-    charts: Any, cols: int | None = None, scale: int | None = None, separator: int = 1
+    charts: Any,
+    cols: int | None = None,
+    scale: int | None = None,
+    separator: int = 1,
+    per_chart: bool = False,
 ) -> np.ndarray:
     """False-colour picture of charts tiled in a grid.
 
@@ -43,6 +48,8 @@ def chart_picture(
         scale: nearest-neighbour enlargement per axis; ``None`` picks the smallest integer making
             each chart at least ``MIN_TILE_PIXELS`` on a side.
         separator: width in pixels of the white lines between charts.
+        per_chart: scale each chart's channels to its own range (small parts such as hands
+            stay readable) instead of one range over all charts.
 
     Returns:
         (rows * n * scale + (rows - 1) * separator, cols * n * scale + (cols - 1) * separator, 3)
@@ -62,14 +69,16 @@ def chart_picture(
 
     finite = np.isfinite(charts).all(axis=1)  # (K, n, n)
     colour = np.zeros((count, height, width, 3))
-    for channel in range(3):
-        values = charts[:, channel]  # (K, n, n)
-        good = values[finite]
-        low, high = (good.min(), good.max()) if good.size else (0.0, 0.0)
-        span = high - low
-        # A constant coordinate (e.g. a flat chart) is drawn mid-grey rather than divided by zero.
-        normalised = (values - low) / span if span > 0 else np.full_like(values, 0.5)
-        colour[..., channel] = np.where(finite, normalised, 0.0)
+    groups = [slice(k, k + 1) for k in range(count)] if per_chart else [slice(0, count)]
+    for group in groups:
+        for channel in range(3):
+            values = charts[group, channel]  # (k, n, n)
+            good = values[finite[group]]
+            low, high = (good.min(), good.max()) if good.size else (0.0, 0.0)
+            span = high - low
+            # A constant coordinate is drawn mid-grey rather than divided by zero.
+            normalised = (values - low) / span if span > 0 else np.full_like(values, 0.5)
+            colour[group, ..., channel] = np.where(finite[group], normalised, 0.0)
     tiles = np.round(np.clip(colour, 0.0, 1.0) * 255.0).astype(np.uint8)  # (K, n, n, 3)
     tiles = tiles.repeat(scale, axis=1).repeat(scale, axis=2)  # (K, n*s, n*s, 3)
 
@@ -87,7 +96,11 @@ def chart_picture(
 
 
 def save_chart_png(
-    charts: Any, path: str | os.PathLike[str], cols: int | None = None, scale: int | None = None
+    charts: Any,
+    path: str | os.PathLike[str],
+    cols: int | None = None,
+    scale: int | None = None,
+    per_chart: bool = False,
 ) -> Path:
     """Write ``chart_picture(charts)`` as PNG atomically (temporary file, then ``os.replace``).
 
@@ -96,24 +109,15 @@ def save_chart_png(
         path: destination; its folder must exist.
         cols: charts per grid row (see ``chart_picture``).
         scale: enlargement (see ``chart_picture``).
+        per_chart: colour range per chart (see ``chart_picture``).
 
     Returns:
         The path written.
     """
     from PIL import Image
 
-    image = chart_picture(charts, cols=cols, scale=scale)
+    image = chart_picture(charts, cols=cols, scale=scale, per_chart=per_chart)
     path = Path(path)
-    if not path.parent.is_dir():
-        raise FileNotFoundError(f"cannot write {path}: folder {path.parent} does not exist")
-    handle, temp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            Image.fromarray(image).save(stream, format="PNG")
-        os.chmod(temp_name, 0o644)  # mkstemp makes 0600; a picture is for everyone to read
-        os.replace(temp_name, path)
-    except BaseException:
-        if os.path.exists(temp_name):
-            os.unlink(temp_name)
-        raise
+    with atomic_path(path, suffix=".tmp") as tmp:
+        Image.fromarray(image).save(tmp, format="PNG")
     return path

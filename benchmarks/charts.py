@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 
@@ -40,6 +41,10 @@ def icosahedral_structure(verts: np.ndarray, n_charts: int) -> ChartStructure:
     return ChartStructure(landmarks, [tuple(int(i) for i in f) for f in ico.faces[:n_charts]])
 
 
+def subdivisions_name(subdivisions: int) -> str:
+    return f"{subdivisions} subdivisions, stretched 2.5x"
+
+
 def timed(fn, repeats: int) -> tuple[float, object]:
     best, out = np.inf, None
     for _ in range(repeats):
@@ -49,9 +54,21 @@ def timed(fn, repeats: int) -> tuple[float, object]:
     return best, out
 
 
-def bench_mesh(subdivisions: int, n_charts: int, n: int, solver: str, repeats: int) -> dict:
-    verts, faces = test_sphere(subdivisions)
-    structure = icosahedral_structure(verts, n_charts)
+def anny_body(n_charts: int) -> tuple[np.ndarray, np.ndarray, ChartStructure]:
+    """The built-in 12.4k anny body template with the first ``n_charts`` shipped charts."""
+    from rank3dgan.data import get_source
+
+    template = get_source("anny-body").template()
+    s = template.structure
+    return template.verts, template.faces, ChartStructure(s.landmarks, s.charts[:n_charts], s.names)
+
+
+def bench_mesh(mesh: int | str, n_charts: int, n: int, solver: str, repeats: int) -> dict:
+    if mesh == "anny-body":
+        verts, faces, structure = anny_body(n_charts)
+    else:
+        verts, faces = test_sphere(mesh)
+        structure = icosahedral_structure(verts, n_charts)
     flattener = MeshFlattener(faces, len(verts), solver)
     t = time.perf_counter()
     flats = flatten_structure(verts, structure, flattener)  # includes the one-time analysis
@@ -77,6 +94,7 @@ def bench_mesh(subdivisions: int, n_charts: int, n: int, solver: str, repeats: i
     flatten_per_chart = per_mesh / n_charts
     w_per_chart = apply_per_mesh / n_charts
     return {
+        "mesh": mesh if isinstance(mesh, str) else f"bumpy icosphere, {subdivisions_name(mesh)}",
         "n_verts": int(len(verts)),
         "n_charts": n_charts,
         "size": n,
@@ -102,13 +120,18 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="10k sphere only, fewer repeats")
     parser.add_argument("--solver", default="auto", choices=("auto", "scipy", "cholmod"))
     parser.add_argument("--size", type=int, default=64)
+    parser.add_argument(
+        "--anny", action="store_true", help="also the 12.4k anny body (16 shipped charts)"
+    )
     args = parser.parse_args()
     repeats = 2 if args.quick else 3
-    subdivisions = (5,) if args.quick else (5, 6)
+    meshes: list[int | str] = [5] if args.quick else [5, 6]
+    if args.anny:
+        meshes.append("anny-body")
     results = {
-        "machine": {"platform": platform.platform(), "processor": platform.processor()},
+        "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
         "numba": HAVE_NUMBA,
-        "meshes": [bench_mesh(s, 16, args.size, args.solver, repeats) for s in subdivisions],
+        "meshes": [bench_mesh(m, 16, args.size, args.solver, repeats) for m in meshes],
     }
     print(json.dumps(results, indent=2))
 

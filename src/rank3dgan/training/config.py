@@ -98,7 +98,7 @@ class TrainConfig:
     eval_every: int = 250
     """Steps between held-out rank accuracy and r-sweep measurements."""
     sample_every: int = 1000
-    """Steps between sample renders of an r sweep (0: only at the end)."""
+    """Steps between sample renders of an r sweep, also rendered at the end (0: never)."""
     checkpoint_every: int = 500
     """Steps between checkpoints (one is always written at the end)."""
     sample_count: int = 4
@@ -198,6 +198,9 @@ _BODY_CPU = dict(
     top_convs=0,
     projection="mean",
     landmark_start_epoch=None,
+    # Measured (report of issue 4, 100 steps each): held-out rank accuracy 1.00 at step 50
+    # with per-mesh normalisation, 0.64 / 0.68 at steps 50 / 100 with dataset statistics.
+    normalization="per-mesh",
     batch_size=32,
     pair_batch_size=16,
     pairs_share_z=True,
@@ -214,8 +217,8 @@ _FACE_CPU = dict(
     data_source="anny-face",
     attributes=("happy",),
     chart_size=64,
-    generator_widths=(256, 128, 64, 32, 16),
-    critic_widths=(16, 32, 64, 128, 256),
+    generator_widths=(128, 64, 32, 16, 8),
+    critic_widths=(8, 16, 32, 64, 128),
 )
 
 TRAIN_PRESETS: dict[str, TrainConfig] = {
@@ -233,9 +236,11 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
         sample_every=2000,
     ),
     # 2 CPU cores, <= 45 min (notes/cpu-feasibility.md): lite body, 20 charts at 32^2, one conv
-    # per block, orbit mean, 32 singles + 16 pairs, Adam 2e-4, shared-z generated pairs.
+    # per block, orbit mean, per-mesh normalisation, 32 singles + 16 pairs, Adam 2e-4,
+    # shared-z generated pairs.
     "cpu-body": TrainConfig(**_BODY_CPU),
-    # The same idea for faces: one expression (happy), one disk chart at 64^2.
+    # The same idea for faces: one expression (happy), one disk chart at 64^2 (1,789 vertices
+    # need more than 32^2 pixels), half the body's widths: about 1/4 of its FLOPs per step.
     "cpu-face": TrainConfig(**_FACE_CPU),
 }
 for _name in ("paper-body64", "paper-face128", "cpu-body", "cpu-face"):
@@ -321,9 +326,8 @@ def apply_overrides(config: TrainConfig, overrides: dict[str, Any] | None) -> Tr
             or (kind is int and isinstance(value, int) and not isinstance(value, bool))
         )
         if not ok:
-            raise TrainingError(
-                f"config field {key} expects {kind.__name__}, got {value!r} ({type(value).__name__})"
-            )
+            got = f"{value!r} ({type(value).__name__})"
+            raise TrainingError(f"config field {key} expects {kind.__name__}, got {got}")
         values[key] = value
     return dataclasses.replace(config, **values)
 

@@ -1,0 +1,232 @@
+"""Checkpoints (state dicts + the config that rebuilds the models) and the trained model that
+generation, editing, the viewer and evaluation use.
+
+A checkpoint is a dict of tensors, numbers, strings, lists and dicts only, written atomically
+(temp file + ``os.replace``) and read with ``torch.load(..., weights_only=True)``. It holds
+everything generation needs: G (EMA), E, D, the chart structure, the template (which rebuilds
+W and L), the normalisation statistics, the attribute names, the chart size and both configs.
+
+    model = load_checkpoint("RUN/checkpoint-last.pt")
+    z = model.sample_latents(4, seed=0)
+    verts = model.meshes(z, torch.full((4, model.num_attributes), 0.5))  # (4, V, 3) metres
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from rank3dgan.atomic import atomic_path
+from rank3dgan.charts.multichart import build_chart_operators
+from rank3dgan.charts.structure import ChartStructure
+from rank3dgan.geometry.torch_ops import lift_charts, sample_charts, to_torch_sparse
+from rank3dgan.models import Critic, Encoder, Generator, LandmarkStructure
+from rank3dgan.models.config import ModelConfig
+from rank3dgan.training.config import (
+    TrainConfig,
+    TrainingError,
+    config_from_dict,
+    model_config_from_dict,
+)
+from rank3dgan.training.data import ChartNormalizer
+
+FORMAT = "rank3dgan-checkpoint"
+VERSION = 1
+LAST = "checkpoint-last.pt"
+
+
+def save_checkpoint(state: dict[str, Any], path: str | os.PathLike) -> Path:
+    """Write a checkpoint atomically: an interrupted save leaves the previous file intact."""
+    path = Path(path)
+    state = {"format": FORMAT, "version": VERSION, **state}
+    with atomic_path(path) as tmp:
+        torch.save(state, tmp)
+    return path
+
+
+def read_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu") -> dict:
+    """Load a checkpoint dict (``weights_only=True``: no pickled code runs).
+
+    Raises:
+        TrainingError: the file is missing, unreadable or not a rank3dgan checkpoint.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise TrainingError(f"{path}: no checkpoint there (train with `rank3dgan train` first)")
+    try:
+        state = torch.load(path, map_location=device, weights_only=True)
+    except Exception as exc:  # torch raises several types for truncated / foreign files
+        raise TrainingError(f"{path}: unreadable checkpoint ({exc})") from None
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        raise TrainingError(f"{path}: not a {FORMAT} file")
+    if state.get("version") != VERSION:
+        raise TrainingError(f"{path}: checkpoint version {state.get('version')}, need {VERSION}")
+    return state
+
+
+def build_networks(
+    model_config: ModelConfig,
+    structure: ChartStructure,
+    normalizer: ChartNormalizer,
+    device: torch.device | str,
+) -> tuple[Generator, Critic, Encoder]:
+    """G, D and E of a run, on ``device`` (G's landmark layer gets the chart structure)."""
+    g_cfg = model_config.generator
+    landmarks = None
+    if g_cfg.landmark_start_epoch is not None:
+        landmarks = LandmarkStructure.from_chart_structure(structure, g_cfg.chart_size)
+    generator = Generator(g_cfg, landmarks, normalizer.std.cpu()).to(device)
+    critic = Critic(model_config.critic).to(device)
+    encoder = Encoder(model_config.critic, g_cfg.latent_dim).to(device)
+    return generator, critic, encoder
+
+
+@dataclass
+class TrainedModel:
+    """A trained Rank3DGAN model, ready for generation (all methods run without gradients).
+
+    Inputs and outputs are tensors on ``device``; z is (B, latent_dim), r is (B, A) in [-1, 1]
+    (attribute_names order), meshes are (B, V, 3) in metres on the template's faces.
+    """
+
+    generator: Generator
+    """G with exponential-moving-average weights, in eval mode."""
+    encoder: Encoder
+    """E, in eval mode."""
+    critic: Critic
+    """D (its rank head scores real or generated meshes), in eval mode."""
+    normalizer: ChartNormalizer
+    """Chart statistics of the training set."""
+    structure: ChartStructure
+    """Landmarks and charts."""
+    template_verts: np.ndarray
+    """(V, 3) float64 template the operators were built on."""
+    faces: np.ndarray
+    """(F, 3) int64 faces shared by every generated mesh."""
+    attribute_names: tuple[str, ...]
+    """Names of the A ranked attributes (the columns of r)."""
+    chart_size: int
+    """n."""
+    config: TrainConfig
+    """The training configuration."""
+    model_config: ModelConfig
+    """The network configuration."""
+    step: int
+    """GAN steps trained."""
+    device: torch.device
+    """Where the networks and operators live."""
+    sampling: Tensor
+    """W, sparse (K n^2, V)."""
+    lift: Tensor
+    """L with cone smoothing (for generated charts), sparse (V, K n^2)."""
+
+    @property
+    def latent_dim(self) -> int:
+        return self.model_config.generator.latent_dim
+
+    @property
+    def num_attributes(self) -> int:
+        return len(self.attribute_names)
+
+    def sample_latents(self, count: int, seed: int | None = None) -> Tensor:
+        """``count`` codes z ~ N(0, I), shape (count, latent_dim); reproducible with a seed."""
+        g = torch.Generator().manual_seed(seed) if seed is not None else None
+        return torch.randn(count, self.latent_dim, generator=g).to(self.device)
+
+    def _r(self, z: Tensor, r: Tensor | float | None) -> Tensor:
+        if r is None:
+            r = 0.0
+        r = torch.as_tensor(r, dtype=z.dtype, device=self.device)
+        return r.expand(z.shape[0], self.num_attributes) if r.dim() < 2 else r
+
+    @torch.no_grad()
+    def generate(self, z: Tensor, r: Tensor | float | None = None) -> Tensor:
+        """Charts of G(z, r) in metres, shape (B, K, 3, n, n).
+
+        Args:
+            z: (B, latent_dim).
+            r: (B, A), or one number for every sample and attribute (None: 0).
+        """
+        z = z.to(self.device)
+        out = self.generator(z, self._r(z, r))
+        return self.normalizer.denormalize(out.charts, out.log_scale)
+
+    @torch.no_grad()
+    def meshes(self, z: Tensor, r: Tensor | float | None = None) -> Tensor:
+        """Vertices of G(z, r) through the cone-smoothed lift, shape (B, V, 3), metres."""
+        return lift_charts(self.lift, self.generate(z, r))
+
+    @torch.no_grad()
+    def charts(self, verts: Tensor) -> tuple[Tensor, Tensor | None]:
+        """Normalised charts (B, K, 3, n, n) and log-scales (B, K) or None of meshes (B, V, 3)."""
+        verts = torch.as_tensor(verts, dtype=torch.float32, device=self.device)
+        if verts.dim() == 2:
+            verts = verts[None]
+        return self.normalizer.normalize(sample_charts(self.sampling, verts, self.chart_size))
+
+    @torch.no_grad()
+    def encode(self, verts: Tensor) -> tuple[Tensor, Tensor]:
+        """E of meshes in correspondence with the template: (B, V, 3) -> z (B, latent_dim),
+        r (B, A) (not clipped)."""
+        return self.encoder(*self.charts(verts))
+
+    @torch.no_grad()
+    def rank(self, verts: Tensor) -> Tensor:
+        """The critic's rank scores of meshes (B, V, 3), shape (B, A) (higher = more)."""
+        return self.critic(*self.charts(verts)).rank
+
+    @torch.no_grad()
+    def reconstruct(self, verts: Tensor) -> Tensor:
+        """G(E(x)) of meshes (B, V, 3) -> (B, V, 3) metres."""
+        return self.meshes(*self.encode(verts))
+
+
+def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu") -> TrainedModel:
+    """Load ``RUN/checkpoint-last.pt`` (or any checkpoint) into a :class:`TrainedModel`.
+
+    Rebuilds W and L from the stored template (about 1 s for the lite body, 3 s for the
+    12k-vertex body).
+
+    Raises:
+        TrainingError: missing, unreadable or foreign file.
+    """
+    device = torch.device(device)
+    state = read_checkpoint(path, "cpu")
+    config = config_from_dict(state["config"])
+    model_config = model_config_from_dict(state["model_config"])
+    structure = ChartStructure.from_json(state["structure"])
+    normalizer = ChartNormalizer.from_state(state["normalizer"])
+    generator, critic, encoder = build_networks(model_config, structure, normalizer, device)
+    generator.load_state_dict(state["generator_ema"])
+    critic.load_state_dict(state["critic"])
+    encoder.load_state_dict(state["encoder"])
+    generator.set_epoch(int(state["epoch"]))
+    for net in (generator, critic, encoder):
+        net.eval().requires_grad_(False)
+    template = state["template_verts"].numpy()
+    faces = state["faces"].numpy()
+    n = int(state["chart_size"])
+    ops = build_chart_operators(template, faces, structure, n)
+    return TrainedModel(
+        generator=generator,
+        encoder=encoder,
+        critic=critic,
+        normalizer=normalizer.to(device),
+        structure=structure,
+        template_verts=template,
+        faces=faces,
+        attribute_names=tuple(state["attribute_names"]),
+        chart_size=n,
+        config=config,
+        model_config=model_config,
+        step=int(state["step"]),
+        device=device,
+        sampling=to_torch_sparse(ops.sampling, device),
+        lift=to_torch_sparse(ops.lift_generated, device),
+    )

@@ -1,0 +1,513 @@
+"""The Rank3DGAN training loop (paper §3; DESIGN.md §5). Reads top to bottom:
+
+1. resolve the config against the dataset; write ``RUN/config.json`` first;
+2. charts from the dataset's vertices through W on the device; fit the normalisation;
+3. build G, D, E, the EMA of G and the optimizers; restore everything on ``--resume``;
+4. GAN phase, per step: n_critic critic steps
+   L_D = mean D(G(z, r)) - mean D(x) + lambda GP + L_rank(real pairs, fresh every batch),
+   then one generator step L_G = -mean D(G(z, r)) + nu L_rank(G pairs, 1[r1 > r2]);
+5. encoder phase: ||G(E(x)) - x||^2 on real charts (+ ||E(G(z, r)) - (z, r)||^2), G frozen;
+6. logs, evaluations, sample renders and atomic checkpoints along the way and at the end.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch.nn import functional as F
+
+from rank3dgan.atomic import atomic_path
+from rank3dgan.data.dataset import load_dataset
+from rank3dgan.training import distributed
+from rank3dgan.training.checkpoint import LAST, build_networks, read_checkpoint, save_checkpoint
+from rank3dgan.training.config import (
+    TrainConfig,
+    TrainingError,
+    apply_overrides,
+    config_to_dict,
+    get_preset,
+)
+from rank3dgan.training.data import ChartData, ChartNormalizer
+from rank3dgan.training.losses import (
+    generator_ranking_loss,
+    gradient_penalty,
+    ranking_accuracy,
+    ranking_loss,
+    wgan_critic_loss,
+    wgan_generator_loss,
+)
+from rank3dgan.training.monitor import RunLog, render_sweep, sweep_metrics
+
+RESUMABLE = ("steps", "epochs", "encoder_steps", "log_every", "eval_every", "sample_every",
+             "checkpoint_every")  # fmt: skip
+"""Config fields a resumed run may change (how long it runs and how often it reports)."""
+
+
+def resolve(
+    preset: str | TrainConfig,
+    data_dir: str | Path | None,
+    steps: int | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> tuple[TrainConfig, dict[str, Any], Any]:
+    """The run's config and its resolved description (what ``--dry-run`` prints).
+
+    Returns:
+        ``(config, resolved, dataset)``; dataset is None when ``data_dir`` is None.
+
+    Raises:
+        TrainingError: unknown preset or field, missing attribute, bad chart size or widths.
+    """
+    config = get_preset(preset) if isinstance(preset, str) else preset
+    config = apply_overrides(config, overrides)
+    if steps is not None:
+        config = dataclasses.replace(config, steps=int(steps))
+    resolved: dict[str, Any] = {
+        "preset": preset if isinstance(preset, str) else None,
+        "config": config_to_dict(config),
+    }
+    if data_dir is None:
+        return config, resolved, None
+    dataset = load_dataset(data_dir)
+    names = dataset.attribute_names
+    attributes = names if config.attributes is None else config.attributes
+    missing = [a for a in attributes if a not in names]
+    if missing:
+        raise TrainingError(
+            f"{dataset.path}: dataset has attributes {list(names)}, not {missing}; prepare one "
+            f"with `rank3dgan prepare ... --attributes {' '.join(attributes)}` or pass "
+            f"--set attributes={','.join(names) or 'none'}"
+        )
+    n = config.chart_size or dataset.chart_size
+    if n < 4 or n & (n - 1):
+        raise TrainingError(
+            f"chart size {n} (from {'the config' if config.chart_size else dataset.path}) is "
+            "not a power of two; pass --set chart_size=32 (or 64, 128)"
+        )
+    structure = dataset.structure
+    model = config.model(structure.n_charts, n, structure.kind, len(attributes))
+    train_meshes = int((dataset.mesh_split == 0).sum())
+    steps_per_epoch = max(1, train_meshes // config.batch_size)
+    total = config.steps if config.steps is not None else config.epochs * steps_per_epoch
+    resolved.update(
+        attributes=list(attributes),
+        chart_size=n,
+        model_config=dataclasses.asdict(model),
+        dataset={
+            "path": str(dataset.path),
+            "source": dataset.meta.get("source"),
+            "content_hash": dataset.meta["content_hash"],
+            "meshes": len(dataset),
+            "train_meshes": train_meshes,
+            "charts": structure.n_charts,
+            "vertices": int(dataset.verts.shape[1]),
+        },
+        steps_per_epoch=steps_per_epoch,
+        total_steps=int(total),
+    )
+    return config, resolved, dataset
+
+
+def check_resumable(saved: dict[str, Any], resolved: dict[str, Any], path: Path) -> None:
+    """Refuse to resume a checkpoint written by another config or dataset."""
+    old, new = saved["resolved"], resolved
+    changed = [
+        k
+        for k in sorted(set(old["config"]) | set(new["config"]))
+        if k not in RESUMABLE and old["config"].get(k) != new["config"].get(k)
+    ]
+    if old.get("preset") != new.get("preset"):
+        changed.insert(0, "preset")
+    if old["dataset"]["content_hash"] != new["dataset"]["content_hash"]:
+        changed.append("dataset")
+    if changed:
+        detail = ", ".join(
+            f"{k}: {old['config'].get(k, old.get(k))!r} -> {new['config'].get(k, new.get(k))!r}"
+            for k in changed
+        )
+        raise TrainingError(
+            f"{path} was written by another config ({detail}); resume with the same preset, "
+            "--set values and dataset, or choose a new --out"
+        )
+
+
+def train(
+    preset: str | TrainConfig,
+    data_dir: str | Path | None,
+    out_dir: str | Path,
+    steps: int | None = None,
+    device: str = "cpu",
+    resume: bool = False,
+    overrides: dict[str, Any] | None = None,
+    dry_run: bool = False,
+    progress: bool | None = None,
+) -> Path:
+    """Train a Rank3DGAN model (the ``rank3dgan train`` subcommand).
+
+    Args:
+        preset: a name in ``TRAIN_PRESETS`` or a TrainConfig.
+        data_dir: dataset directory (`rank3dgan prepare`); may be None with ``dry_run``.
+        out_dir: run directory (config.json, log.jsonl, tensorboard/, samples/, checkpoints).
+        steps: GAN steps (overrides the config's steps/epochs).
+        device: "cpu" or "cuda" (under torchrun each process takes cuda:LOCAL_RANK).
+        resume: continue from ``out_dir/checkpoint-last.pt`` (RNG states, optimizers, step);
+            starts afresh when there is none.
+        overrides: config fields to replace, e.g. ``{"batch_size": 8}``.
+        dry_run: print the resolved config as JSON and return without training.
+        progress: force the progress bar on or off (default: on when stderr is a terminal).
+
+    Returns:
+        The path of the last checkpoint (``out_dir`` with ``dry_run``).
+
+    Raises:
+        TrainingError: bad preset, field, dataset, chart size, device, or a resume mismatch.
+    """
+    # -- 1. config ----------------------------------------------------------------------------
+    config, resolved, dataset = resolve(preset, data_dir, steps, overrides)
+    run_dir = Path(out_dir)
+    if dry_run:
+        print(json.dumps(resolved, indent=2))
+        return run_dir
+    if dataset is None:
+        raise TrainingError("give the dataset directory (--data DIR)")
+    proc = distributed.setup(device)
+    dev = proc.device
+    world = proc.world_size
+    for name in ("batch_size", "pair_batch_size"):
+        if getattr(config, name) % world:
+            raise TrainingError(f"{name} {getattr(config, name)} is not divisible by {world}")
+    ckpt_path = run_dir / LAST
+    state = None
+    if ckpt_path.exists():
+        if not resume:
+            raise TrainingError(
+                f"{ckpt_path} exists; pass --resume to continue it or choose another --out"
+            )
+        state = read_checkpoint(ckpt_path, "cpu")
+        check_resumable(state, resolved, ckpt_path)
+    if proc.main:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        for stale in run_dir.glob(f".{LAST}.*"):  # temp file of a save that was killed
+            stale.unlink(missing_ok=True)
+        with atomic_path(run_dir / "config.json") as tmp:
+            tmp.write_text(json.dumps(resolved, indent=2) + "\n")
+        if state is not None:
+            _truncate_log(run_dir / "log.jsonl", int(state["step"]), int(state["encoder_step"]))
+    distributed.barrier(proc)
+
+    # -- 2. data ------------------------------------------------------------------------------
+    attributes = tuple(resolved["attributes"])
+    num_attr = len(attributes)
+    n = resolved["chart_size"]
+    data = ChartData(dataset, attributes, n, dev)
+    if state is not None:
+        normalizer = ChartNormalizer.from_state(state["normalizer"])
+    else:
+        normalizer = ChartNormalizer.fit(
+            data.raw_train(), config.normalization, config.global_scale
+        )
+    norm = normalizer.to(dev)
+
+    # -- 3. models, optimizers, RNG -----------------------------------------------------------
+    torch.manual_seed(config.seed)  # same initial weights in every process
+    from rank3dgan.training.config import model_config_from_dict
+
+    model_cfg = model_config_from_dict(resolved["model_config"])
+    G, D, E = build_networks(model_cfg, dataset.structure, normalizer, dev)
+    G_ema = copy.deepcopy(G).eval().requires_grad_(False)
+    opt_g = torch.optim.Adam(G.parameters(), lr=config.lr_generator, betas=config.betas)
+    opt_d = torch.optim.Adam(D.parameters(), lr=config.lr_critic, betas=config.betas)
+    opt_e = torch.optim.Adam(E.parameters(), lr=config.encoder_lr, betas=config.betas)
+    torch.manual_seed(config.seed * 1000 + proc.rank)  # landmark layer's random fixed chart
+    gen = torch.Generator().manual_seed(config.seed * 1000 + proc.rank)  # batches, z, r, GP
+    gen_enc = torch.Generator().manual_seed(config.seed * 1000 + proc.rank + 500)  # encoder
+    step = encoder_step = 0
+    if state is not None:
+        for net, key in ((G, "generator"), (G_ema, "generator_ema"), (D, "critic"),
+                         (E, "encoder")):  # fmt: skip
+            net.load_state_dict(state[key])
+        opt_g.load_state_dict(state["optim_generator"])
+        opt_d.load_state_dict(state["optim_critic"])
+        opt_e.load_state_dict(state["optim_encoder"])
+        step, encoder_step = int(state["step"]), int(state["encoder_step"])
+        rng = state["rng"]
+        if len(rng) == world:
+            _set_rng(rng[proc.rank], gen, gen_enc, dev)
+        elif proc.main:
+            print(f"note: checkpoint had {len(rng)} processes, now {world}; RNG reseeded")
+    total = resolved["total_steps"]
+    steps_per_epoch = resolved["steps_per_epoch"]
+    if encoder_step and step < total:
+        encoder_step = 0  # the GAN goes on, so the encoder is retrained afterwards
+    b_local = config.batch_size // world
+    p_local = config.pair_batch_size // world if num_attr else 0
+
+    def draw(count: int, g: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        z = torch.randn(count, model_cfg.generator.latent_dim, generator=g)
+        r = torch.rand(count, num_attr, generator=g) * 2 - 1
+        return z.to(dev), r.to(dev)
+
+    def critic_inputs(out) -> tuple[torch.Tensor, ...]:
+        return (out.charts,) if out.log_scale is None else (out.charts, out.log_scale)
+
+    def checkpoint() -> None:
+        rngs = distributed.gather_objects(_get_rng(gen, gen_enc, dev), proc)
+        if not proc.main:
+            return
+        save_checkpoint(
+            {
+                "resolved": resolved,
+                "config": resolved["config"],
+                "model_config": resolved["model_config"],
+                "step": step,
+                "epoch": step // steps_per_epoch,
+                "encoder_step": encoder_step,
+                "generator": G.state_dict(),
+                "generator_ema": G_ema.state_dict(),
+                "critic": D.state_dict(),
+                "encoder": E.state_dict(),
+                "optim_generator": opt_g.state_dict(),
+                "optim_critic": opt_d.state_dict(),
+                "optim_encoder": opt_e.state_dict(),
+                "rng": rngs,
+                "structure": dataset.structure.to_json(),
+                "template_verts": torch.from_numpy(dataset.template_verts.copy()),
+                "faces": torch.from_numpy(dataset.faces.copy()),
+                "chart_size": n,
+                "attribute_names": list(attributes),
+                "normalizer": normalizer.state(),
+            },
+            ckpt_path,
+        )
+
+    fixed_z = torch.randn(
+        config.sample_count,
+        model_cfg.generator.latent_dim,
+        generator=torch.Generator().manual_seed(config.seed + 1),
+    ).to(dev)
+    r_sweep = torch.linspace(-1, 1, config.sweep_points)
+    faces_t = torch.from_numpy(dataset.faces).to(dev)
+
+    @torch.no_grad()
+    def evaluate(render: bool) -> dict[str, float]:
+        """Held-out rank accuracy of D and the r sweep of G_ema (main process only)."""
+        out: dict[str, float] = {}
+        hi, hj, hl = data.holdout_pairs
+        if num_attr and len(hi):
+            scores = []
+            for a in range(0, len(hi), 256):
+                idx = torch.cat((hi[a : a + 256], hj[a : a + 256]))
+                scores.append(D(*norm.normalize(data.raw(idx))).rank.chunk(2))
+            si = torch.cat([s[0] for s in scores])
+            sj = torch.cat([s[1] for s in scores])
+            acc = ranking_accuracy(si, sj, hl.to(dev))
+            for name, value in zip(attributes, acc.tolist(), strict=True):
+                out[f"eval/holdout_rank_acc/{name}"] = value
+        z = fixed_z.repeat_interleave(config.sweep_points, 0)  # (Z*S, latent)
+        r = torch.zeros(len(z), num_attr, device=dev)
+        if num_attr:
+            r[:, 0] = r_sweep.to(dev).repeat(config.sample_count)
+        g_out = G_ema(z, r)
+        raw = norm.denormalize(g_out.charts, g_out.log_scale)
+        from rank3dgan.geometry.torch_ops import lift_charts
+
+        meshes = lift_charts(data.lift, raw).reshape(
+            config.sample_count, config.sweep_points, -1, 3
+        )  # fmt: skip  (Z, S, V, 3)
+        if num_attr:
+            out.update(sweep_metrics(meshes, faces_t, dataset.structure.kind == "sphere"))
+        if render:
+            try:
+                render_sweep(
+                    meshes,
+                    dataset.faces,
+                    r_sweep if num_attr else torch.zeros(config.sweep_points),
+                    _samples_dir(run_dir) / f"step-{step:07d}.png",
+                    attributes[0] if num_attr else "r",
+                )
+            except Exception as exc:  # a render failure must not kill a long run
+                out["render_error"] = str(exc)
+        return out
+
+    # -- 4. GAN phase -------------------------------------------------------------------------
+    log = RunLog(run_dir, total, step, proc.main, progress)
+    tick, tick_step = time.perf_counter(), step
+    metrics: dict[str, float] = {}
+    while step < total:
+        epoch = step // steps_per_epoch
+        G.set_epoch(epoch)
+        G_ema.set_epoch(epoch)
+        # Critic: WGAN-GP on singles + logistic rank loss on fresh real pairs.
+        for _ in range(config.n_critic):
+            real = norm.normalize(data.raw(data.sample_meshes(b_local, gen)))
+            real = tuple(x for x in real if x is not None)
+            z, r = draw(b_local, gen)
+            with torch.no_grad():
+                fake = critic_inputs(G(z, r))
+            if p_local:
+                i, j, labels = data.sample_pairs(p_local, gen)
+                pairs = norm.normalize(data.raw(torch.cat((i, j))))
+                pairs = tuple(x for x in pairs if x is not None)
+            else:
+                pairs = tuple(x[:0] for x in real)
+            # One critic pass over real singles, generated singles and real pairs.
+            out = D(*(torch.cat(parts) for parts in zip(real, fake, pairs, strict=True)))
+            score_real, score_fake = out.score[:b_local], out.score[b_local : 2 * b_local]
+            loss_wgan = wgan_critic_loss(score_real, score_fake)
+            alpha = torch.rand(b_local, generator=gen).to(dev)
+            loss_gp = gradient_penalty(lambda *x: D(*x).score, real, fake, config.gp_weight, alpha)
+            loss_d = loss_wgan + loss_gp
+            if p_local:
+                rank_i, rank_j = out.rank[2 * b_local :].chunk(2)
+                labels = labels.to(dev)
+                loss_rank_real = ranking_loss(rank_i, rank_j, labels)
+                loss_d = loss_d + loss_rank_real
+            opt_d.zero_grad(set_to_none=True)
+            loss_d.backward()
+            distributed.average_gradients(D, proc)
+            opt_d.step()
+        # Generator: fool D and order generated pairs by r.
+        z, r = draw(b_local, gen)
+        half = b_local // 2
+        if config.pairs_share_z:
+            z = torch.cat((z[:half], z[:half], z[2 * half :]))
+        D.requires_grad_(False)
+        out = D(*critic_inputs(G(z, r)))
+        loss_g = wgan_generator_loss(out.score)
+        if num_attr:
+            loss_rank_fake = generator_ranking_loss(
+                out.rank[:half], out.rank[half : 2 * half], r[:half], r[half : 2 * half]
+            )
+            loss_g = loss_g + config.rank_weight * loss_rank_fake
+        opt_g.zero_grad(set_to_none=True)
+        loss_g.backward()
+        distributed.average_gradients(G, proc)
+        opt_g.step()
+        D.requires_grad_(True)
+        _update_ema(G_ema, G, min(config.ema_decay, (1 + step) / (10 + step)))
+        step += 1
+
+        # Reporting (main process), checkpoints (all processes gather RNG states).
+        if step % config.log_every == 0 or step == total:
+            now = time.perf_counter()
+            metrics = {
+                "loss/critic": loss_d.item(),
+                "loss/wgan": loss_wgan.item(),
+                "loss/gp": loss_gp.item(),
+                "loss/generator": loss_g.item(),
+                "epoch": epoch,
+                "steps_per_s": (step - tick_step) / max(now - tick, 1e-9),
+            }
+            tick, tick_step = now, step
+            if num_attr:
+                labels_g = (r[:half] > r[half : 2 * half]).long()
+                metrics["loss/rank_real"] = loss_rank_real.item() if p_local else float("nan")
+                metrics["loss/rank_fake"] = loss_rank_fake.item()
+                if p_local:
+                    metrics["acc/rank_real"] = ranking_accuracy(rank_i, rank_j, labels)[0].item()
+                metrics["acc/rank_fake"] = ranking_accuracy(
+                    out.rank[:half], out.rank[half : 2 * half], labels_g
+                )[0].item()
+            if proc.main and (step % config.eval_every == 0 or step == total):
+                every = config.sample_every
+                metrics.update(evaluate(render=every > 0 and (step % every == 0 or step == total)))
+            log.record(step, metrics)
+        log.advance(
+            {k.split("/")[-1]: v for k, v in metrics.items() if k.startswith(("loss/c", "acc/"))}
+        )
+        if step % config.checkpoint_every == 0 and step < total:
+            checkpoint()
+    log.close()
+    checkpoint()
+
+    # -- 5. encoder phase ---------------------------------------------------------------------
+    log = RunLog(run_dir, config.encoder_steps, encoder_step, proc.main, progress)
+    while encoder_step < config.encoder_steps:
+        x = tuple(v for v in norm.normalize(data.raw(data.sample_meshes(b_local, gen_enc))) if
+                  v is not None)  # fmt: skip
+        z, r = E(*x)
+        rec = critic_inputs(G_ema(z, r))
+        loss_rec = sum(F.mse_loss(a, b) for a, b in zip(rec, x, strict=True))
+        loss_e = loss_rec
+        if config.encoder_latent_weight > 0:
+            zs, rs = draw(b_local, gen_enc)
+            with torch.no_grad():
+                fake = critic_inputs(G_ema(zs, rs))
+            ze, re = E(*fake)
+            loss_lat = F.mse_loss(torch.cat((ze, re), 1), torch.cat((zs, rs), 1))
+            loss_e = loss_e + config.encoder_latent_weight * loss_lat
+        opt_e.zero_grad(set_to_none=True)
+        loss_e.backward()
+        distributed.average_gradients(E, proc)
+        opt_e.step()
+        encoder_step += 1
+        if encoder_step % config.log_every == 0 or encoder_step == config.encoder_steps:
+            values = {"encoder/loss": loss_e.item(), "encoder/reconstruction": loss_rec.item()}
+            if config.encoder_latent_weight > 0:
+                values["encoder/latent"] = loss_lat.item()
+            log.record(step + encoder_step, values)
+        log.advance()
+        if encoder_step % config.checkpoint_every == 0 or encoder_step == config.encoder_steps:
+            checkpoint()
+    log.close()
+    distributed.barrier(proc)
+    distributed.teardown(proc)
+    return ckpt_path
+
+
+def _samples_dir(run_dir: Path) -> Path:
+    path = run_dir / "samples"
+    path.mkdir(exist_ok=True)
+    return path
+
+
+@torch.no_grad()
+def _update_ema(ema: torch.nn.Module, model: torch.nn.Module, decay: float) -> None:
+    for e, p in zip(ema.parameters(), model.parameters(), strict=True):
+        e.lerp_(p, 1.0 - decay)
+    for e, b in zip(ema.buffers(), model.buffers(), strict=True):
+        e.copy_(b)
+
+
+def _get_rng(gen: torch.Generator, gen_enc: torch.Generator, device: torch.device) -> dict:
+    state = {
+        "torch": torch.get_rng_state(),
+        "data": gen.get_state(),
+        "encoder": gen_enc.get_state(),
+    }
+    if device.type == "cuda":
+        state["cuda"] = torch.cuda.get_rng_state(device)
+    return state
+
+
+def _set_rng(
+    state: dict, gen: torch.Generator, gen_enc: torch.Generator, device: torch.device
+) -> None:
+    torch.set_rng_state(state["torch"])
+    gen.set_state(state["data"])
+    gen_enc.set_state(state["encoder"])
+    if device.type == "cuda" and "cuda" in state:
+        torch.cuda.set_rng_state(state["cuda"], device)
+
+
+def _truncate_log(path: Path, step: int, encoder_step: int) -> None:
+    """Drop log records after the checkpoint being resumed (and a torn last line)."""
+    if not path.exists():
+        return
+    keep = []
+    limit = step + encoder_step
+    for line in path.read_text().splitlines():
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        is_encoder = any(k.startswith("encoder/") for k in record)
+        if record.get("step", 0) <= (limit if is_encoder else step):
+            keep.append(line)
+    with atomic_path(path) as tmp:
+        tmp.write_text("".join(x + "\n" for x in keep))

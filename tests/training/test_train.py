@@ -1,0 +1,265 @@
+"""Training smoke tests (issue 4): every preset shrunk to a few steps on tiny anny data trains,
+saves, resumes and generates; resume is exact; a killed run resumes; bad arguments get clear
+errors; two gloo processes under torchrun train together.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from rank3dgan.cli import main as cli_main
+from rank3dgan.training import (
+    TRAIN_PRESETS,
+    TrainingError,
+    load_checkpoint,
+    parse_overrides,
+    read_checkpoint,
+    train,
+)
+from rank3dgan.training.data import ChartNormalizer
+
+QUICK = dict(
+    latent_dim=8,
+    batch_size=4,
+    pair_batch_size=2,
+    encoder_steps=1,
+    log_every=1,
+    eval_every=2,
+    sample_every=0,
+    checkpoint_every=2,
+    sample_count=1,
+    sweep_points=2,
+)
+WIDTHS = {  # chart size -> (G widths, D widths), a few thousand parameters
+    32: ((8, 8, 8, 8), (8, 8, 8, 8)),
+    64: ((8, 8, 8, 8, 8), (8, 8, 8, 8, 8)),
+    128: ((8, 8, 8, 8, 8, 8), (8, 8, 8, 8, 8, 8)),
+}
+
+
+def shrunk(preset: str, **extra) -> dict:
+    n = TRAIN_PRESETS[preset].chart_size
+    g, d = WIDTHS[n]
+    return dict(QUICK, generator_widths=g, critic_widths=d, **extra)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_thread():
+    """Tiny models run faster on one thread, and much faster on a busy 2-core machine, where
+    OpenMP threads wait on each other."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def datasets(tmp_path_factory):
+    from rank3dgan.data import prepare_dataset
+
+    root = tmp_path_factory.mktemp("data")
+    made = {}
+    for name, source, attrs in (
+        ("lite", "anny-body-lite", ("weight",)),
+        ("body", "anny-body", ("weight",)),
+        ("face", "anny-face", ("happy",)),
+    ):
+        ds = prepare_dataset(source, root / name, n_meshes=40, n_pairs=40, attributes=attrs)
+        made[name] = ds.path
+    return made
+
+
+DATA_OF = {
+    "cpu-body": "lite",
+    "cpu-body-uncond": "lite",
+    "cpu-face": "face",
+    "paper-body64": "body",
+    "paper-face128": "face",
+    "cpu-body-global-scale": "lite",
+}
+
+
+@pytest.mark.parametrize("preset", list(DATA_OF))
+def test_preset_trains_saves_resumes_and_generates(preset, datasets, tmp_path):
+    run = tmp_path / "run"
+    extra = {"landmark_start_epoch": 0} if preset == "paper-body64" else {}
+    if preset == "cpu-body-global-scale":  # G predicts per-chart log-scales, D sees them
+        preset, extra = "cpu-body", {"normalization": "per-mesh", "global_scale": True}
+    if preset == "cpu-body" and not extra:
+        extra["sample_every"] = 2  # one preset renders its r sweep (numba compile, seconds)
+    overrides = shrunk(preset, **extra)
+    path = train(preset, datasets[DATA_OF[preset]], run, steps=2, overrides=overrides)
+    assert path == run / "checkpoint-last.pt"
+    config = json.loads((run / "config.json").read_text())
+    assert config["preset"] == preset and config["total_steps"] == 2
+    records = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in records if "loss/critic" in r] == [1, 2]
+    assert bool(list(run.glob("samples/*.png"))) == ("sample_every" in extra)
+    train(preset, datasets[DATA_OF[preset]], run, steps=3, overrides=overrides, resume=True)
+    state = read_checkpoint(run / "checkpoint-last.pt")
+    assert state["step"] == 3 and state["encoder_step"] == 1
+
+    model = load_checkpoint(run / "checkpoint-last.pt")
+    a = model.num_attributes
+    assert a == (0 if preset.endswith("uncond") else 1)
+    z = model.sample_latents(3, seed=0)
+    r = torch.linspace(-1, 1, 3)[:, None].expand(3, a)
+    charts = model.generate(z, r)
+    k = model.structure.n_charts
+    assert charts.shape == (3, k, 3, model.chart_size, model.chart_size)
+    verts = model.meshes(z, r)
+    assert verts.shape == (3, len(model.template_verts), 3) and torch.isfinite(verts).all()
+    assert model.faces.max() < verts.shape[1]
+    real = torch.from_numpy(np.asarray(model.template_verts, dtype=np.float32))[None]
+    z_e, r_e = model.encode(real)
+    assert z_e.shape == (1, 8) and r_e.shape == (1, a)
+    assert model.rank(real).shape == (1, a)
+    assert torch.equal(model.generate(z, r), charts)  # eval mode: deterministic
+
+
+def test_resume_gives_the_same_weights_as_an_uninterrupted_run(datasets, tmp_path):
+    overrides = shrunk("cpu-body", encoder_steps=0, eval_every=100)
+    data = datasets["lite"]
+    train("cpu-body", data, tmp_path / "straight", steps=4, overrides=overrides)
+    train("cpu-body", data, tmp_path / "split", steps=2, overrides=overrides)
+    train("cpu-body", data, tmp_path / "split", steps=4, overrides=overrides, resume=True)
+    a = read_checkpoint(tmp_path / "straight" / "checkpoint-last.pt")
+    b = read_checkpoint(tmp_path / "split" / "checkpoint-last.pt")
+    assert a["step"] == b["step"] == 4
+    for key in ("generator", "generator_ema", "critic"):
+        for name, value in a[key].items():
+            assert torch.equal(value, b[key][name]), (key, name)
+
+
+def _cli_args(data: Path, run: Path, steps: int, overrides: dict) -> list[str]:
+    args = ["train", "--preset", "cpu-body", "--data", str(data), "--out", str(run)]
+    args += ["--steps", str(steps)]
+    for key, value in overrides.items():
+        text = ",".join(map(str, value)) if isinstance(value, tuple) else str(value)
+        args += ["--set", f"{key}={text}"]
+    return args
+
+
+def test_killed_run_resumes_to_the_same_step_count(datasets, tmp_path):
+    run = tmp_path / "run"
+    overrides = shrunk("cpu-body", checkpoint_every=1, eval_every=1000, encoder_steps=0)
+    cmd = [sys.executable, "-m", "rank3dgan", *_cli_args(datasets["lite"], run, 500, overrides)]
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    ckpt = run / "checkpoint-last.pt"
+    deadline = time.time() + 60
+    try:
+        while time.time() < deadline and proc.poll() is None:
+            if ckpt.exists() and read_checkpoint(ckpt)["step"] >= 3:
+                break
+            time.sleep(0.2)
+        assert proc.poll() is None, proc.stderr.read().decode()
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    killed_at = read_checkpoint(ckpt)["step"]  # loads: never a torn file
+    assert killed_at >= 3
+    final = killed_at + 2
+    assert cli_main([*_cli_args(datasets["lite"], run, final, overrides), "--resume"]) == 0
+    assert read_checkpoint(ckpt)["step"] == final
+    assert not list(run.glob(".checkpoint-last.pt.*"))
+    steps = [json.loads(x)["step"] for x in (run / "log.jsonl").read_text().splitlines()]
+    assert steps == sorted(steps) and steps[-1] == final
+
+
+def test_bad_arguments_get_clear_errors(datasets, tmp_path, capsys):
+    lite = datasets["lite"]
+    with pytest.raises(TrainingError, match="unknown preset 'nope'"):
+        train("nope", lite, tmp_path / "a")
+    with pytest.raises(TrainingError, match=r"not \['height'\]"):
+        train("cpu-body", lite, tmp_path / "a", overrides={"attributes": ("height",)})
+    with pytest.raises(TrainingError, match="power of two"):
+        train("cpu-body", lite, tmp_path / "a", overrides={"chart_size": 48})
+    with pytest.raises(TrainingError, match="unknown config field"):
+        train("cpu-body", lite, tmp_path / "a", overrides={"bogus": 1})
+    with pytest.raises(TrainingError, match="needs 4 widths|widths"):
+        train("cpu-body", lite, tmp_path / "a", overrides={"chart_size": 64})
+    run = tmp_path / "run"
+    overrides = shrunk("cpu-body", encoder_steps=0)
+    train("cpu-body", lite, run, steps=1, overrides=overrides)
+    with pytest.raises(TrainingError, match="--resume"):
+        train("cpu-body", lite, run, steps=2, overrides=overrides)
+    with pytest.raises(TrainingError, match=r"another config \(lr_critic"):
+        train("cpu-body", lite, run, steps=2, resume=True, overrides={**overrides,
+              "lr_critic": 1e-3})  # fmt: skip
+    with pytest.raises(TrainingError, match="another config"):
+        train("cpu-body-uncond", lite, run, steps=2, resume=True, overrides=overrides)
+    code = cli_main(["train", "--preset", "cpu-body", "--data", str(lite), "--set", "chart_size=6"])
+    assert code == 2 and "error: chart_size must be a power of two" in capsys.readouterr().err
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(TrainingError, match="unreadable checkpoint"):
+        load_checkpoint(bad)
+
+
+def test_dry_run_prints_the_resolved_config(datasets, tmp_path, capsys):
+    code = cli_main(["train", "--preset", "paper-body64", "--data", str(datasets["body"]),
+                     "--out", str(tmp_path / "r"), "--dry-run"])  # fmt: skip
+    assert code == 0
+    resolved = json.loads(capsys.readouterr().out)
+    from rank3dgan.data.source import load_structure_file
+
+    shipped = load_structure_file("anny-body")[0].n_charts  # the shipped body structure
+    assert resolved["dataset"]["charts"] == shipped and resolved["chart_size"] == 64
+    g = resolved["model_config"]["generator"]
+    assert g["widths"] == [1536, 768, 384, 192, 96] and g["landmark_start_epoch"] == 50
+    assert resolved["config"]["batch_size"] == 64 and resolved["config"]["epochs"] == 100
+    assert not (tmp_path / "r").exists()
+
+
+def test_overrides_parse_values():
+    parsed = parse_overrides(["batch_size=8", "betas=0.5,0.99", "steps=none", "global-scale=true",
+                              "normalization=per-mesh", "attributes=weight"])  # fmt: skip
+    expected = {"batch_size": 8, "betas": (0.5, 0.99), "steps": None, "global_scale": True}
+    assert parsed == {**expected, "normalization": "per-mesh", "attributes": "weight"}
+    with pytest.raises(TrainingError, match="KEY=VALUE"):
+        parse_overrides(["oops"])
+
+
+def test_normalizers_invert_and_standardise():
+    g = torch.Generator().manual_seed(0)
+    charts = torch.randn(10, 3, 3, 8, 8, generator=g) * torch.tensor([1.0, 2.0, 3.0])[:, None,
+             None, None] + 5.0  # fmt: skip
+    dataset = ChartNormalizer.fit(charts, "dataset")
+    x, log_scale = dataset.normalize(charts)
+    assert log_scale is None
+    torch.testing.assert_close(dataset.denormalize(x), charts)
+    torch.testing.assert_close(x.mean(dim=(0, 3, 4)), torch.zeros(3, 3), atol=1e-5, rtol=0)
+    torch.testing.assert_close(x.std(dim=(0, 2, 3, 4), correction=0), torch.ones(3))
+    per_mesh = ChartNormalizer.fit(charts, "per-mesh", global_scale=True)
+    x, log_scale = per_mesh.normalize(charts)
+    torch.testing.assert_close(x.mean(dim=(-1, -2)), torch.zeros(10, 3, 3), atol=1e-5, rtol=0)
+    torch.testing.assert_close(x.std(dim=(-1, -2, -3), correction=0), torch.ones(10, 3))
+    back = per_mesh.denormalize(x, log_scale) - per_mesh.mean[:, :, None, None]
+    own = charts - charts.mean(dim=(-1, -2), keepdim=True)
+    torch.testing.assert_close(back, own, atol=1e-4, rtol=1e-4)
+
+
+def test_two_gloo_processes_train_together(datasets, tmp_path):
+    run = tmp_path / "ddp"
+    overrides = shrunk("cpu-body", encoder_steps=1)
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2",
+           "-m", "rank3dgan", *_cli_args(datasets["lite"], run, 2, overrides)]  # fmt: skip
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
+    assert done.returncode == 0, done.stderr[-3000:]
+    state = read_checkpoint(run / "checkpoint-last.pt")
+    assert state["step"] == 2 and len(state["rng"]) == 2
+    # Each process drew its own batches (its own RNG stream).
+    assert not torch.equal(state["rng"][0]["data"], state["rng"][1]["data"])
+    load_checkpoint(run / "checkpoint-last.pt").meshes(torch.zeros(1, 8), 0.0)

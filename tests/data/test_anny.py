@@ -17,18 +17,34 @@ def _closed_genus0(verts, faces):
 
 def test_lite_body_template(lite_template):
     t = lite_template
-    assert t.verts.shape == (1229, 3) and len(t.faces) == 2454
+    assert t.verts.shape == (1155, 3) and len(t.faces) == 2306
     _closed_genus0(t.verts, t.faces)
     s = t.structure
-    assert s.kind == "sphere" and len(s.triplets) == 20 and len(s.landmarks) == 28
+    assert s.kind == "sphere" and len(s.triplets) == 24 and len(s.landmarks) == 30
     _check_structure(t)
+
+
+def test_lite_body_pockets_are_filled_like_the_full_body(lite_template, body_template):
+    from rank3dgan.data.anny_body import filled_body_submesh, lite_pocket_faces, lite_submesh
+    from rank3dgan.geometry.mesh import validate_mesh
+
+    assert lite_pocket_faces().sum() == 172
+    sub = lite_submesh()
+    assert sorted(len(loop) for loop in sub.fill_loops) == [6, 6, 12]  # eyes, mouth
+    validate_mesh(lite_template.verts, lite_template.faces, "sphere")
+    # the 3 fill vertices sit where the full body's fills are (mouth, eyes; lite is 1-4 cm off)
+    full = filled_body_submesh()
+    lite_fills = lite_template.verts[len(sub.source_ids) :]
+    full_fills = body_template.verts[len(full.source_ids) :]
+    dist = np.linalg.norm(lite_fills[:, None] - full_fills[None], axis=2).min(axis=1)
+    assert (dist < 0.005).all()
 
 
 def test_full_body_template(body_template):
     t = body_template
     assert t.verts.shape == (12411, 3) and len(t.faces) == 24818
     _closed_genus0(t.verts, t.faces)
-    assert len(t.structure.triplets) == 22 and len(t.structure.landmarks) == 32
+    assert len(t.structure.triplets) == 26 and len(t.structure.landmarks) == 34
     _check_structure(t)
     counts = np.bincount(t.part_labels, minlength=8)
     assert dict(zip(t.part_names, counts, strict=True))["hand.L"] == 1602  # notes/anny.md §4
@@ -58,7 +74,7 @@ def _check_structure(t):
 
 def test_structures_are_rigid(lite_template, body_template):
     structure = pytest.importorskip("rank3dgan.charts.structure")
-    for t, expect in ((lite_template, 76), (body_template, 84)):
+    for t, expect in ((lite_template, 92), (body_template, 100)):
         s = t.structure
         cs = structure.ChartStructure(s.landmarks, s.triplets, s.landmark_names)
         rank, full = cs.rigidity_rank(t.verts)
@@ -152,7 +168,7 @@ def test_arms_raise_the_measured_angle():
 
 def test_prepared_lite_dataset(lite_dataset):
     ds = lite_dataset
-    assert ds.verts.shape == (400, 1229, 3)
+    assert ds.verts.shape == (400, 1155, 3)
     assert ds.meta["provenance"]["anny"] == "0.6.2"
     p = ds.pairs
     cmp = p.labels >= 0

@@ -3,7 +3,8 @@
 Facts used here were measured in notes/anny.md: vertices 0..13347 of topology ``anny`` form a closed
 genus-0 body; its mouth and eye sockets are inward pockets that every chart crushes, so their faces
 are dropped and the three loops closed with centroid fans (12,411 V). The lite topology
-``notoes_collapse10pc`` (1,229 V) is used as is.
+``notoes_collapse10pc`` (1,229 V) has the same pockets but anny's face segmentation fails on it,
+so its pocket faces are found geometrically (`lite_pocket_faces`) and filled the same way (1,155 V).
 """
 
 from __future__ import annotations
@@ -13,7 +14,8 @@ import functools
 import numpy as np
 
 from rank3dgan.data import anny_model
-from rank3dgan.data.meshops import Submesh, cut_and_fill
+from rank3dgan.data.errors import SourceError
+from rank3dgan.data.meshops import Submesh, boundary_loops, cut_and_fill
 from rank3dgan.data.sampling import sample_at_ends, scale
 
 BODY_VERTS = 13348  # vertices 0..13347 of topology "anny" are the body (no eyes, no tongue)
@@ -58,11 +60,59 @@ def filled_body_submesh() -> Submesh:
 
 
 @functools.cache
+def lite_pocket_faces() -> np.ndarray:
+    """The faces of the lite body's mouth and eye pockets.
+
+    anny's ``get_face_segmentation_mask`` fails on ``notoes_collapse10pc`` (a NoneType error),
+    so the lite faces are classified geometrically: in the template rest shape, a lite face is a
+    pocket face when the full body's face nearest to its centroid is a pocket face. The lite
+    vertices lie 10-37 mm from the full mesh, but the pockets are deep and the lite pocket faces
+    lie within 7.5 mm of a full pocket face (measured), so the rim is unambiguous.
+
+    Returns:
+        (F,) bool over the lite faces: 172 of 2,454, forming 3 holes (mouth 12 edges, eyes 6 + 6).
+    """
+    from anny.face_segmentation import get_face_segmentation_mask
+    from scipy.spatial import cKDTree
+
+    full = anny_model.load_model(anny_model.FULL)
+    lite = anny_model.load_model(anny_model.LITE)
+    shape = phenotype_matrix(TEMPLATE_PHENOTYPES, 1)
+    full_verts = anny_model.rest_vertices(full, shape)[0].astype(np.float64)
+    lite_verts = anny_model.rest_vertices(lite, shape)[0].astype(np.float64)
+    full_faces = full.faces.numpy().astype(np.int64)
+    lite_faces = lite.faces.numpy().astype(np.int64)
+    body = np.flatnonzero((full_faces < BODY_VERTS).all(axis=1))
+    pockets = get_face_segmentation_mask(full, list(POCKETS)).numpy()[body]  # (Fb,)
+    tree = cKDTree(full_verts[full_faces[body]].mean(axis=1))
+    _, nearest = tree.query(lite_verts[lite_faces].mean(axis=1))
+    return pockets[nearest]
+
+
+@functools.cache
 def lite_submesh() -> Submesh:
-    """The lite body ``notoes_collapse10pc`` as is: 1,229 V, closed, genus 0."""
+    """The lite body ``notoes_collapse10pc`` with its pockets filled: 1,155 V, 2,306 F, genus 0.
+
+    Raises:
+        SourceError: the pocket faces do not leave exactly 3 holes (another anny version).
+        MeshError: the filled mesh is not a closed manifold genus-0 surface.
+    """
+    from rank3dgan.geometry.mesh import validate_mesh
+
     model = anny_model.load_model(anny_model.LITE)
     faces = model.faces.numpy().astype(np.int64)
-    return cut_and_fill(faces, np.ones(len(faces), dtype=bool), np.zeros(0, dtype=bool))
+    keep = ~lite_pocket_faces()
+    n_loops = len(boundary_loops(faces[keep]))
+    if n_loops != len(POCKETS):
+        raise SourceError(
+            f"the lite body's pocket faces leave {n_loops} holes, expected {len(POCKETS)}: "
+            "the installed anny is not 0.6.2 (pip install anny==0.6.2)"
+        )
+    sub = cut_and_fill(faces, keep, np.ones(n_loops, dtype=bool))
+    shape = phenotype_matrix(TEMPLATE_PHENOTYPES, 1)
+    verts = sub.apply(anny_model.rest_vertices(model, shape)[0].astype(np.float64))
+    validate_mesh(verts, sub.faces, "sphere", name="anny lite body (pockets filled)")
+    return sub
 
 
 def body_submesh(lite: bool) -> tuple[str, Submesh]:

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 # Topologies this project uses: the full mesh (bodies, faces, arms; with the 52 face units) and
-# the 1,229-vertex lite body. Building both at once lets the intermediate files be pruned.
+# the 1,229-vertex lite topology. Building both at once lets the intermediate files be pruned.
 FULL = "anny"
 LITE = "notoes_collapse10pc"
 MODEL_KWARGS: dict[str, dict[str, Any]] = {

@@ -37,7 +37,7 @@ class AnnyBodySource:
     """Adult anny bodies in the rest A-pose, ranked on their phenotypes."""
 
     lite: bool = False
-    """Use the 1,229-vertex ``notoes_collapse10pc`` topology instead of the 12,411-vertex body."""
+    """Use the 1,155-vertex lite body (``notoes_collapse10pc``, pockets filled), not the 12,411."""
 
     @property
     def name(self) -> str:

@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo demo-train test lint bench clean
 
 setup: $(STAMP)
 
@@ -18,6 +18,11 @@ $(STAMP): pyproject.toml
 
 demo: setup
 	$(PY) -m rank3dgan.demo
+
+# Prepare anny-body-lite data, train the cpu-body preset from scratch (~40 min on 2 cores) and
+# generate a weight sweep, all under out/demo-train/. STEPS=200 for a quick (rough) try.
+demo-train: setup
+	$(PY) -m rank3dgan.demo --train $(if $(STEPS),--steps $(STEPS))
 
 test: setup
 	$(VENV)/bin/ruff format --check src tests benchmarks

@@ -153,6 +153,297 @@ def _cmd_prepare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from rank3dgan.training import parse_overrides, train
+
+    path = train(
+        args.preset,
+        args.data,
+        args.out,
+        steps=args.steps,
+        device=args.device,
+        resume=args.resume,
+        overrides=parse_overrides(args.set or []),
+        dry_run=args.dry_run,
+    )
+    if not args.dry_run:
+        print(f"wrote {path}")
+    return 0
+
+
+def _add_train_parser(sub: argparse._SubParsersAction) -> None:
+    from rank3dgan.training.config import TRAIN_PRESETS, describe_fields
+
+    train = sub.add_parser(
+        "train",
+        help="train a Rank3DGAN model on a prepared dataset",
+        description="Train G, D and E on a dataset directory (`rank3dgan prepare`). The run"
+        " directory gets config.json, log.jsonl, tensorboard/, samples/ and checkpoint-last.pt."
+        " Several processes: torchrun --nproc-per-node N -m rank3dgan train ...",
+        epilog="config fields for --set KEY=VALUE:\n" + describe_fields(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    train.add_argument(
+        "--preset", required=True, metavar="NAME", help=f"one of {', '.join(TRAIN_PRESETS)}"
+    )
+    train.add_argument("--data", help="dataset directory (required unless --dry-run)")
+    train.add_argument("--out", default="run", help="run directory (default ./run)")
+    train.add_argument("--steps", type=int, help="GAN steps (default: the preset's)")
+    train.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    train.add_argument(
+        "--resume", action="store_true", help="continue OUT/checkpoint-last.pt exactly"
+    )
+    train.add_argument("--dry-run", action="store_true", help="print the resolved config")
+    train.add_argument(
+        "--set", action="append", metavar="KEY=VALUE", help="override a config field (repeat)"
+    )
+    train.set_defaults(func=_cmd_train)
+
+
+def _wrote(result) -> str:  # noqa: ANN001
+    extras = "".join(f", {p.name}" for p in (result.grid, result.latents) if p is not None)
+    count = len(result.files)
+    return f"wrote {count} mesh{'es' if count != 1 else ''}{extras} to {result.out}"
+
+
+def _cmd_generate(args: argparse.Namespace) -> int:
+    from rank3dgan.apps.generate import generate, regenerate_to
+
+    if args.latents is not None:
+        result = regenerate_to(
+            args.latents,
+            args.out,
+            args.checkpoint,
+            args.format,
+            args.overwrite,
+            args.size,
+            args.device,
+        )
+    else:
+        if args.checkpoint is None:
+            raise ValueError("give --checkpoint CKPT (or --latents latents.json to regenerate)")
+        result = generate(
+            args.checkpoint,
+            args.out,
+            attributes=args.attribute,
+            steps=args.steps,
+            seed=args.seed,
+            count=args.count,
+            fixed=args.r or [],
+            random_r=args.random_r,
+            fmt=args.format or "obj",
+            overwrite=args.overwrite,
+            size=args.size,
+            device=args.device,
+        )
+    print(_wrote(result))
+    return 0
+
+
+def _cmd_edit(args: argparse.Namespace) -> int:
+    from rank3dgan.apps.edit import edit
+
+    result = edit(
+        args.checkpoint,
+        args.mesh,
+        args.out,
+        attribute=args.attribute,
+        steps=args.steps,
+        to=args.to,
+        fmt=args.format,
+        units=args.units,
+        overwrite=args.overwrite,
+        size=args.size,
+        device=args.device,
+    )
+    info = result.info
+    print(f"encoded {info['attribute']} r* = {info['r_encoded']:+.3f}; {_wrote(result)}")
+    return 0
+
+
+def _cmd_transfer(args: argparse.Namespace) -> int:
+    from rank3dgan.apps.edit import transfer
+
+    result = transfer(
+        args.checkpoint,
+        args.reference,
+        args.target,
+        args.out,
+        attribute=args.attribute,
+        fmt=args.format,
+        units=args.units,
+        device=args.device,
+    )
+    info = result.info
+    print(
+        f"{info['attribute']}: reference r = {info['r_reference']:+.3f}, target r ="
+        f" {info['r_target']:+.3f}; applied {info['r_applied']:+.3f}; wrote {result.out}"
+    )
+    return 0
+
+
+def _add_apps_parsers(sub: argparse._SubParsersAction) -> None:
+    from rank3dgan.apps.meshio import MESH_FORMATS, UNITS
+
+    def common(parser: argparse.ArgumentParser, checkpoint_required: bool = True) -> None:
+        parser.add_argument(
+            "--checkpoint",
+            required=checkpoint_required,
+            metavar="CKPT",
+            help="trained checkpoint (RUN/checkpoint-last.pt or models/*.pt)",
+        )
+        parser.add_argument(
+            "--format", choices=MESH_FORMATS, help="mesh format (default obj, or the --out suffix)"
+        )
+        parser.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+
+    def inputs(parser: argparse.ArgumentParser) -> None:
+        parser.add_argument(
+            "--units",
+            choices=tuple(UNITS),
+            default="m",
+            help="length unit of the input meshes (default m; they must be in the template's"
+            " vertex order and frame, as generated and dataset meshes are)",
+        )
+
+    gen = sub.add_parser(
+        "generate",
+        help="meshes of G(z, r): r swept over [-1, 1] for fixed z, or random samples",
+        description="Generate meshes for fixed z (--seed, --count) with r swept over [-1, 1]"
+        " (--attribute A: a line of --steps meshes; --attribute A B: a steps x steps plane)."
+        " OUT gets the meshes (file names carry r), grid.png and latents.json; --latents"
+        " latents.json regenerates those meshes exactly.",
+    )
+    common(gen, checkpoint_required=False)
+    gen.add_argument("--out", required=True, help="output folder")
+    gen.add_argument(
+        "--attribute",
+        nargs="+",
+        metavar="NAME",
+        help="one or two attributes to sweep (default: the model's only attribute, unless"
+        " --r or --random-r sets it)",
+    )
+    gen.add_argument("--steps", type=int, default=7, help="values per swept attribute (7)")
+    gen.add_argument("--seed", type=int, default=0, help="seed of z (0)")
+    gen.add_argument("--count", type=int, default=1, help="number of codes z (1)")
+    gen.add_argument(
+        "--r",
+        action="append",
+        metavar="NAME=VALUE",
+        help="hold an attribute at a value in [-1, 1] (repeat; others are 0)",
+    )
+    gen.add_argument(
+        "--random-r",
+        action="store_true",
+        help="draw attributes neither swept nor fixed from U(-1, 1) (seeded)",
+    )
+    gen.add_argument("--latents", metavar="JSON", help="regenerate the meshes of a latents.json")
+    gen.add_argument("--size", type=int, default=192, help="pixels per view in grid.png (192)")
+    gen.add_argument("--overwrite", action="store_true", help="replace a non-empty --out")
+    gen.set_defaults(func=_cmd_generate)
+
+    ed = sub.add_parser(
+        "edit",
+        help="encode a mesh and regenerate it with one attribute changed",
+        description="Encode MESH to (z*, r*) and write its reconstruction and two sweeps, r in"
+        " [-1, r*] and [r*, 1], with grid.png and latents.json; --to VALUE writes one edited"
+        " mesh (to --out itself when it ends in .obj/.ply/.glb).",
+    )
+    common(ed)
+    inputs(ed)
+    ed.add_argument("--mesh", required=True, help="input mesh (template correspondence)")
+    ed.add_argument("--attribute", metavar="NAME", help="attribute to edit (default: the only)")
+    ed.add_argument("--out", required=True, help="output folder (or mesh file with --to)")
+    ed.add_argument("--steps", type=int, default=5, help="meshes per sweep (5)")
+    ed.add_argument("--to", type=float, metavar="R", help="write one mesh with r = R in [-1, 1]")
+    ed.add_argument("--size", type=int, default=192, help="pixels per view in grid.png (192)")
+    ed.add_argument("--overwrite", action="store_true", help="replace a non-empty --out")
+    ed.set_defaults(func=_cmd_edit)
+
+    tr = sub.add_parser(
+        "transfer",
+        help="apply a reference mesh's attribute value to a target mesh",
+        description="Encode both meshes; write G(z_target, r) where r is the target's r with"
+        " ATTRIBUTE replaced by the reference's (clipped to [-1, 1]).",
+    )
+    common(tr)
+    inputs(tr)
+    tr.add_argument("--reference", required=True, help="mesh whose attribute value is taken")
+    tr.add_argument("--target", required=True, help="mesh that receives it")
+    tr.add_argument("--attribute", metavar="NAME", help="attribute (default: the only one)")
+    tr.add_argument("--out", required=True, help="output mesh file (.obj, .ply or .glb)")
+    tr.set_defaults(func=_cmd_transfer)
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from rank3dgan.evaluation import evaluate
+
+    report = evaluate(
+        args.checkpoint,
+        args.data,
+        fcn=args.fcn,
+        out_dir=args.out,
+        n_samples=args.samples,
+        device=args.device,
+    )
+    if args.json:
+        print(json.dumps(report))
+    else:
+        rank = (report.get("ranking_accuracy") or {}).get("mean")
+        print(
+            f"mean-FID {report['mean_fid_matched']:.3f} (real floor"
+            f" {report['mean_fid_real_floor']:.3f}); ranking accuracy {rank};"
+            f" MMD {report['mmd_mm']:.1f} mm, COV {report['cov']:.2f}, 1-NNA"
+            f" {report['one_nna']:.2f}; nearest real {report['nearest_real']['generated_mm']:.1f}"
+            f" mm (held-out {report['nearest_real']['holdout_pipeline_mm']:.1f})"
+            + (f"; report {report['report']}" if report.get("report") else "")
+        )
+    return 0
+
+
+def _cmd_train_fcn(args: argparse.Namespace) -> int:
+    from rank3dgan.evaluation import train_fcn
+
+    _, summary = train_fcn(args.data, args.out, steps=args.steps, device=args.device, log=True)
+    print(
+        json.dumps(summary)
+        if args.json
+        else f"wrote {summary['out']}: held-out pixel accuracy {summary['pixel_accuracy']:.3f},"
+        f" mean IoU {summary['mean_iou']:.3f} ({summary['seconds']:.0f} s)"
+    )
+    return 0
+
+
+def _add_evaluation_parsers(sub: argparse._SubParsersAction) -> None:
+    ev = sub.add_parser(
+        "evaluate",
+        help="mean-FID, KID, ranking accuracy, attribute control, MMD/COV/1-NNA of a checkpoint",
+        description="Evaluate a checkpoint on its dataset's held-out meshes and pairs"
+        " (DESIGN.md section 6). Without --fcn a quick chart FCN is trained first.",
+    )
+    ev.add_argument("--checkpoint", required=True, help="checkpoint (RUN/checkpoint-last.pt)")
+    ev.add_argument("--data", required=True, help="the dataset directory it was trained on")
+    ev.add_argument("--fcn", help="chart FCN from 'rank3dgan train-fcn' (default: train one now)")
+    ev.add_argument("--out", help="also write results.json, report.md and plots here")
+    ev.add_argument("--samples", type=int, help="generated meshes (default 256)")
+    ev.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.set_defaults(func=_cmd_evaluate)
+
+    fcn = sub.add_parser(
+        "train-fcn",
+        help="train the chart segmentation FCN whose features mean-FID compares",
+        description="Train the circular-padding chart FCN on a dataset's part labels and save"
+        " a weights-only checkpoint for 'rank3dgan evaluate --fcn'.",
+    )
+    fcn.add_argument("--data", required=True, help="dataset directory")
+    fcn.add_argument("--out", required=True, help="FCN checkpoint to write (e.g. fcn.pt)")
+    fcn.add_argument("--steps", type=int, help="optimiser steps (default 300)")
+    fcn.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    fcn.add_argument("--json", action="store_true", help="print a JSON summary")
+    fcn.set_defaults(func=_cmd_train_fcn)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``rank3dgan`` argument parser."""
     parser = argparse.ArgumentParser(
@@ -232,6 +523,9 @@ def build_parser() -> argparse.ArgumentParser:
     prep.add_argument("--batch", type=int, default=512, help="meshes generated per step")
     prep.add_argument("--quiet", action="store_true", help="no progress output")
     prep.set_defaults(func=_cmd_prepare)
+    _add_train_parser(sub)
+    _add_apps_parsers(sub)
+    _add_evaluation_parsers(sub)
     return parser
 
 

@@ -1,17 +1,29 @@
 """``make demo``: the main job on the built-in data (the anny body model from PyPI).
 
-Until shipped models exist, the demo runs the geometry core on the built-in anny bodies: it
-flattens each template into its multi-chart tensor, writes a picture of the charts, and
-prints the mesh -> charts -> mesh round-trip report (errors in mm).
+With the shipped models (``models/body-weight-cpu.pt``, ``models/face-happy-cpu.pt``) the demo
+generates the weight sweep and the happy sweep: OBJ meshes, ``grid.png`` and ``latents.json``
+under ``out/demo/``. Until they are trained, it runs the geometry core on the built-in anny
+bodies instead: each template's multi-chart tensor, a picture of the charts and the mesh ->
+charts -> mesh round-trip report (errors in mm).
+
+``make demo-train`` (``python -m rank3dgan.demo --train``) prepares anny-body-lite data, trains
+the ``cpu-body`` preset from scratch (about 40 min on 2 cores) and generates from it.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
 
 OUT = Path("out/demo")
+MODELS = Path(__file__).resolve().parents[2] / "models"
+SHIPPED = (
+    ("body-weight-cpu.pt", "weight", "body-weight"),
+    ("face-happy-cpu.pt", "happy", "face-happy"),
+)
+"""(checkpoint in models/, attribute swept, output folder under out/demo/)."""
 
 
 def run_roundtrip_demo(out: Path = OUT) -> list[dict]:
@@ -49,8 +61,92 @@ def run_roundtrip_demo(out: Path = OUT) -> list[dict]:
     return reports
 
 
-def main() -> int:
-    run_roundtrip_demo()
+def run_generation_demo(out: Path = OUT, models: Path = MODELS) -> list[Path]:
+    """Sweeps of the shipped models that exist: 7 values of r from -1 to 1 for 3 codes z.
+
+    Returns:
+        The output folders written (empty when no shipped model exists).
+    """
+    from rank3dgan.apps.generate import generate
+
+    written = []
+    for file, attribute, name in SHIPPED:
+        checkpoint = models / file
+        if not checkpoint.is_file():
+            print(f"demo: {checkpoint} is not trained yet; skipping the {attribute} sweep")
+            continue
+        result = generate(
+            checkpoint,
+            out / name,
+            attributes=(attribute,),
+            steps=7,
+            seed=0,
+            count=3,
+            overwrite=True,
+        )
+        print(
+            f"demo: {attribute} sweep of {checkpoint.name}: {len(result.files)} OBJ meshes,"
+            f" {result.grid} and {result.latents}"
+        )
+        written.append(result.out)
+    return written
+
+
+def run_train_demo(
+    out: Path = Path("out/demo-train"),
+    steps: int | None = None,
+    meshes: int = 3000,
+    pairs: int = 2000,
+    overrides: dict | None = None,
+) -> Path:
+    """Prepare anny-body-lite data, train the cpu-body preset from scratch, generate from it.
+
+    Reuses ``OUT/data`` when it exists and resumes ``OUT/run`` when it holds a checkpoint;
+    ``overrides`` are ``--set`` config fields (tests shrink the run with them).
+
+    Returns:
+        The folder with the generated weight sweep.
+    """
+    from rank3dgan.apps.generate import generate
+    from rank3dgan.data import load_dataset, prepare_dataset
+    from rank3dgan.training import train
+
+    data, run = out / "data", out / "run"
+    if (data / "dataset.json").is_file():
+        print(f"demo-train: using the dataset in {data}")
+        load_dataset(data)
+    else:
+        print(f"demo-train: preparing {meshes} anny-body-lite meshes and {pairs} pairs in {data}")
+        prepare_dataset(
+            "anny-body-lite", data, n_meshes=meshes, n_pairs=pairs, attributes=("weight",), seed=0
+        )
+    resume = (run / "checkpoint-last.pt").is_file()
+    print(f"demo-train: training cpu-body in {run}{' (resuming)' if resume else ''}")
+    checkpoint = train(
+        "cpu-body", data, run, steps=steps, resume=resume, overrides=overrides, progress=True
+    )
+    result = generate(
+        checkpoint, out / "weight", attributes=("weight",), steps=7, count=3, overwrite=True
+    )
+    print(f"demo-train: weight sweep: {len(result.files)} OBJ meshes, {result.grid}")
+    return result.out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m rank3dgan.demo", description=__doc__)
+    parser.add_argument("--train", action="store_true", help="prepare, train cpu-body, generate")
+    parser.add_argument("--steps", type=int, help="with --train: GAN steps (preset's default)")
+    args = parser.parse_args(argv)
+    if args.train:
+        run_train_demo(steps=args.steps)
+        return 0
+    if not run_generation_demo():
+        print(
+            "demo: the shipped models (models/body-weight-cpu.pt, models/face-happy-cpu.pt) are"
+            " not trained yet, so this runs the geometry round trip instead; `make demo-train`"
+            " trains a model from scratch"
+        )
+        run_roundtrip_demo()
     return 0
 
 

@@ -1,0 +1,74 @@
+"""A tiny freshly trained checkpoint (two attributes, a few thousand parameters, ~5 s) shared
+by the generate / edit / transfer tests."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+TINY = dict(
+    latent_dim=8,
+    batch_size=4,
+    pair_batch_size=2,
+    encoder_steps=2,
+    log_every=1,
+    eval_every=100,
+    sample_every=0,
+    checkpoint_every=100,
+    sample_count=1,
+    sweep_points=2,
+    generator_widths=(8, 8, 8, 8),
+    critic_widths=(8, 8, 8, 8),
+)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def one_thread():
+    """Tiny models run faster on one thread on a busy 2-core machine (OpenMP threads wait on
+    each other)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory):
+    from rank3dgan.data import prepare_dataset
+
+    out = tmp_path_factory.mktemp("apps") / "data"
+    return prepare_dataset(
+        "anny-body-lite", out, n_meshes=40, n_pairs=40, attributes=("weight", "height"), seed=0
+    )
+
+
+@pytest.fixture(scope="session")
+def tiny_checkpoint(tiny_dataset, tmp_path_factory):
+    """RUN/checkpoint-last.pt of cpu-body shrunk to 3 steps, ranking weight and height."""
+    from rank3dgan.training import train
+
+    run = tmp_path_factory.mktemp("apps") / "run"
+    overrides = dict(TINY, attributes=("weight", "height"))
+    return train("cpu-body", tiny_dataset.path, run, steps=3, overrides=overrides)
+
+
+@pytest.fixture(scope="session")
+def tiny_model(tiny_checkpoint):
+    from rank3dgan.apps.latents import load_model
+
+    return load_model(tiny_checkpoint)
+
+
+@pytest.fixture(scope="session")
+def real_meshes(tiny_dataset, tiny_model, tmp_path_factory):
+    """Two dataset meshes (a light and a heavy body) written as OBJ in metres."""
+    from rank3dgan.apps.meshio import write_mesh
+
+    folder = tmp_path_factory.mktemp("inputs")
+    weight = np.asarray(tiny_dataset.attributes)[:, 0]
+    paths = []
+    for name, index in (("light", int(np.argmin(weight))), ("heavy", int(np.argmax(weight)))):
+        verts = np.asarray(tiny_dataset.verts[index])
+        paths.append(write_mesh(verts, tiny_model.model.faces, folder / f"{name}.obj"))
+    return paths

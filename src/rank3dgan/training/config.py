@@ -222,7 +222,7 @@ _FACE_CPU = dict(
 )
 
 TRAIN_PRESETS: dict[str, TrainConfig] = {
-    # Reference human model (reference-code.md §1) on anny-body: 22 charts of the shipped
+    # Reference human model (reference-code.md §1) on anny-body: the 26 charts of the shipped
     # structure at 64^2, batch 64 (32 pairs), 100 epochs, landmark layer from epoch 50.
     "paper-body64": TrainConfig(data_source="anny-body", chart_size=64, sample_every=2000),
     # Reference face model: one disk chart at 128^2, 800 epochs, no landmark layer.
@@ -235,7 +235,7 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
         landmark_start_epoch=None,
         sample_every=2000,
     ),
-    # 2 CPU cores, <= 45 min (notes/cpu-feasibility.md): lite body, 20 charts at 32^2, one conv
+    # 2 CPU cores, <= 45 min (notes/cpu-feasibility.md): lite body, 24 charts at 32^2, one conv
     # per block, orbit mean, per-mesh normalisation, 32 singles + 16 pairs, Adam 2e-4,
     # shared-z generated pairs.
     "cpu-body": TrainConfig(**_BODY_CPU),

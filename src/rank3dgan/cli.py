@@ -444,6 +444,14 @@ def _add_evaluation_parsers(sub: argparse._SubParsersAction) -> None:
     fcn.set_defaults(func=_cmd_train_fcn)
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from rank3dgan.training.checkpoint import export_model
+
+    out = export_model(args.checkpoint, args.out, {"note": args.note} if args.note else None)
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``rank3dgan`` argument parser."""
     parser = argparse.ArgumentParser(
@@ -523,6 +531,17 @@ def build_parser() -> argparse.ArgumentParser:
     prep.add_argument("--batch", type=int, default=512, help="meshes generated per step")
     prep.add_argument("--quiet", action="store_true", help="no progress output")
     prep.set_defaults(func=_cmd_prepare)
+
+    export = sub.add_parser(
+        "export-model",
+        help="slim copy of a training checkpoint for generation (no optimiser state)",
+        description="Write a slim copy of a checkpoint holding only what generation, editing,"
+        " evaluation and the viewer need (drops optimiser and RNG states).",
+    )
+    export.add_argument("checkpoint", help="training checkpoint (e.g. RUN/checkpoint-last.pt)")
+    export.add_argument("out", help="the .pt file to write")
+    export.add_argument("--note", help="free text stored in the file's info")
+    export.set_defaults(func=_cmd_export)
     _add_train_parser(sub)
     _add_apps_parsers(sub)
     _add_evaluation_parsers(sub)

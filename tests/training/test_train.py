@@ -125,6 +125,18 @@ def test_preset_trains_saves_resumes_and_generates(preset, datasets, tmp_path):
     assert z_e.shape == (1, 8) and r_e.shape == (1, a)
     assert model.rank(real).shape == (1, a)
     assert torch.equal(model.generate(z, r), charts)  # eval mode: deterministic
+    if preset == "cpu-body":
+        _check_export(run / "checkpoint-last.pt", model, z, r, tmp_path)
+
+
+def _check_export(path: Path, model, z, r, tmp_path: Path) -> None:
+    """A slim export is smaller and generates exactly what the full checkpoint does."""
+    from rank3dgan.training.checkpoint import export_model
+
+    slim = export_model(path, tmp_path / "slim.pt", {"command": "test"})
+    assert slim.stat().st_size < path.stat().st_size
+    assert "optim_generator" not in read_checkpoint(slim) and read_checkpoint(slim)["info"]
+    assert torch.equal(load_checkpoint(slim).meshes(z, r), model.meshes(z, r))
 
 
 def test_resume_gives_the_same_weights_as_an_uninterrupted_run(datasets, tmp_path):

@@ -230,3 +230,45 @@ def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu")
         sampling=to_torch_sparse(ops.sampling, device),
         lift=to_torch_sparse(ops.lift_generated, device),
     )
+
+
+SHIPPED_KEYS = (
+    "config",
+    "model_config",
+    "structure",
+    "normalizer",
+    "generator_ema",
+    "critic",
+    "encoder",
+    "epoch",
+    "step",
+    "template_verts",
+    "faces",
+    "chart_size",
+    "attribute_names",
+)
+
+
+def export_model(
+    path: str | os.PathLike, out: str | os.PathLike, extra: dict | None = None
+) -> Path:
+    """Write a slim copy of a checkpoint holding only what :func:`load_checkpoint` needs.
+
+    Optimiser states, RNG states and the non-EMA generator are dropped (they only serve
+    ``--resume``), so a shipped model is a few MB.
+
+    Args:
+        path: a training checkpoint.
+        out: the file to write (atomically).
+        extra: JSON-friendly metadata stored under ``"info"`` (e.g. the training command).
+
+    Returns:
+        The written path.
+    """
+    state = read_checkpoint(path)
+    missing = [k for k in SHIPPED_KEYS if k not in state]
+    if missing:
+        raise TrainingError(f"{path}: checkpoint lacks {missing}; is it from `rank3dgan train`?")
+    slim = {k: state[k] for k in SHIPPED_KEYS}
+    slim["info"] = dict(extra or {})
+    return save_checkpoint(slim, out)

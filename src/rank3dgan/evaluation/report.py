@@ -1,0 +1,249 @@
+"""The evaluation report: ``results.json``, ``report.md`` and its plots (matplotlib, Agg)."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rank3dgan.atomic import atomic_path
+
+
+def strip_private(report: Any) -> Any:
+    """A copy of the report without ``_``-prefixed entries (arrays kept for pictures)."""
+    if isinstance(report, dict):
+        return {k: strip_private(v) for k, v in report.items() if not str(k).startswith("_")}
+    if isinstance(report, list):
+        return [strip_private(v) for v in report]
+    return report
+
+
+def _fmt(x: Any, digits: int = 3) -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, bool):
+        return "yes" if x else "**no**"
+    if isinstance(x, float):
+        return f"{x:.{digits}g}" if abs(x) < 1e-2 or abs(x) >= 1e4 else f"{x:.{digits}f}"
+    return str(x)
+
+
+def _plots(report: dict, out: Path, model: Any, ds: Any) -> dict[str, str]:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return {}
+    files: dict[str, str] = {}
+    control = report.get("control") or {}
+    r_values = np.linspace(-1, 1, control.get("steps", 2)) if control else None
+    for name, entry in control.items():
+        if not isinstance(entry, dict) or "_measured" not in entry:
+            continue
+        series = entry["_measured"]  # name -> (M, K)
+        fig, axes = plt.subplots(1, len(series), figsize=(3.2 * len(series), 2.8), squeeze=False)
+        for ax, (label, values) in zip(axes[0], series.items(), strict=True):
+            ax.plot(r_values, values.T, color="tab:blue", alpha=0.35, lw=1)
+            ax.plot(r_values, values.mean(0), color="k", lw=2)
+            ax.set_xlabel(f"r[{name}]")
+            ax.set_title(label, fontsize=9)
+        fig.tight_layout()
+        path = out / f"control_{name}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        files[f"control_{name}"] = path.name
+    rank = report.get("ranking_accuracy") or {}
+    bars = {k: v for k, v in rank.items() if isinstance(v, dict) and v.get("by_gap")}
+    if bars:
+        fig, ax = plt.subplots(figsize=(4.5, 2.8))
+        for name, entry in bars.items():
+            mids = [0.5 * (b["gap_low"] + b["gap_high"]) for b in entry["by_gap"]]
+            ax.plot(mids, [b["accuracy"] for b in entry["by_gap"]], "o-", label=name)
+        ax.set_xlabel("attribute gap |a_i - a_j|")
+        ax.set_ylabel("held-out accuracy")
+        ax.axhline(0.97, color="gray", ls="--", lw=1)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "ranking_by_gap.png", dpi=90)
+        plt.close(fig)
+        files["ranking"] = "ranking_by_gap.png"
+    near = report.get("_near")
+    if near:
+        fig, ax = plt.subplots(figsize=(4.5, 2.8))
+        top = np.percentile(np.r_[near["near_gen"], near["near_pipe"]], 99)
+        bins = np.linspace(0, top, 30)
+        ax.hist(near["near_pipe"], bins, alpha=0.6, label="held-out real (pipeline)")
+        ax.hist(near["near_gen"], bins, alpha=0.6, label="generated")
+        ax.set_xlabel("distance to nearest training mesh (mm)")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "nearest_real.png", dpi=90)
+        plt.close(fig)
+        files["nearest"] = "nearest_real.png"
+    return files
+
+
+def _sweep_pictures(report: dict, out: Path, ds: Any) -> dict[str, str]:
+    from rank3dgan.apps.render import render_grid, save_png
+
+    files = {}
+    control = report.get("control") or {}
+    for name, entry in control.items():
+        if not isinstance(entry, dict) or "_sweep" not in entry:
+            continue
+        sweep = entry["_sweep"]  # (M, K, V, 3)
+        rows = min(3, len(sweep))
+        cols = np.unique(np.linspace(0, sweep.shape[1] - 1, 5).round().astype(int))
+        r_values = np.linspace(-1, 1, sweep.shape[1])
+        meshes = [sweep[m, k] for m in range(rows) for k in cols]
+        labels = [f"{name}={r_values[k]:+.2f}" for _ in range(rows) for k in cols]
+        up = "z" if str(ds.meta.get("source", "")).startswith("anny") else "y"
+        image = render_grid(
+            meshes, ds.faces, rows=rows, labels=labels, views=("front",), size=128, up_axis=up
+        )
+        save_png(image, out / f"sweep_{name}.png")
+        files[f"sweep_{name}"] = f"sweep_{name}.png"
+    return files
+
+
+def write_report(report: dict, out_dir: str | os.PathLike, model: Any, ds: Any, cfg: Any,
+                 extras: dict) -> Path:  # fmt: skip
+    """Write ``results.json``, plots and ``report.md`` into ``out_dir``; strips the private
+    arrays from ``report`` in place.
+
+    Returns:
+        The path of report.md.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    report["_near"] = extras
+    pictures = {**_plots(report, out, model, ds), **_sweep_pictures(report, out, ds)}
+    clean = strip_private(report)
+    report.clear()
+    report.update(clean)
+    with atomic_path(out / "results.json") as tmp:
+        tmp.write_text(json.dumps(clean, indent=1) + "\n")
+    lines = [
+        "# Evaluation report",
+        "",
+        f"Checkpoint `{clean.get('checkpoint')}` (step {clean['step']}), data `{clean['data']}`.",
+        f"Generated {clean['counts']['generated']} meshes; {clean['counts']['holdout']} held-out "
+        f"and {clean['counts']['train_reference']} training reference meshes.",
+        "",
+        "## Targets (DESIGN.md §7)",
+        "",
+        "| metric | value | target | met |",
+        "|---|---|---|---|",
+    ]
+    for key, row in clean["targets"].items():
+        op = "≥" if row["higher_is_better"] else "≤"
+        lines.append(
+            f"| {key} | {_fmt(row['value'])} | {op} {row['target']} | {_fmt(row['met'])} |"
+        )
+    kid_g, kid_f = clean["kid"], clean["kid_real_floor"]
+    lines += [
+        "",
+        "## Quality and distribution",
+        "",
+        "| metric | generated | real floor |",
+        "|---|---|---|",
+        f"| mean-FID (matched sizes) | {_fmt(clean['mean_fid_matched'])} | "
+        f"{_fmt(clean['mean_fid_real_floor'])} |",
+        f"| mean-FID (all) | {_fmt(clean['mean_fid'])} | |",
+        f"| KID ± s.e. | {_fmt(kid_g['kid'])} ± {_fmt(kid_g['kid_se'])} | "
+        f"{_fmt(kid_f['kid'])} ± {_fmt(kid_f['kid_se'])} |",
+        f"| MMD (mm) | {_fmt(clean['mmd_mm'])} | |",
+        f"| COV | {_fmt(clean['cov'])} | |",
+        f"| 1-NNA (ideal 0.5) | {_fmt(clean['one_nna'])} | |",
+        f"| nearest training mesh (mm) | {_fmt(clean['nearest_real']['generated_mm'])} | "
+        f"{_fmt(clean['nearest_real']['holdout_pipeline_mm'])} (held-out through the pipeline; raw "
+        f"{_fmt(clean['nearest_real']['holdout_raw_mm'])}) |",
+        f"| encoder round trip G(E(x)) (mm) | {_fmt(clean['reconstruction_mm'])} | "
+        f"{_fmt(clean['pipeline_roundtrip_mm'])} (charts → mesh alone) |",
+        "",
+        f"FCN: {clean['fcn'].get('source')}; held-out pixel accuracy "
+        f"{_fmt(clean['fcn'].get('pixel_accuracy'))}, mean IoU "
+        f"{_fmt(clean['fcn'].get('mean_iou'))}.",
+        "",
+    ]
+    if "nearest" in pictures:
+        lines += [f"![nearest real]({pictures['nearest']})", ""]
+    rank = clean.get("ranking_accuracy")
+    if rank:
+        lines += ["## Ranking accuracy (critic rank head, held-out real pairs)", ""]
+        for name, entry in rank.items():
+            if isinstance(entry, dict):
+                bins = ", ".join(
+                    f"[{b['gap_low']:.2f}, {b['gap_high']:.2f}]: {_fmt(b['accuracy'])} "
+                    f"({b['pairs']})"
+                    for b in entry.get("by_gap", [])
+                )
+                lines.append(
+                    f"- {name}: {_fmt(entry.get('accuracy'))} on {entry.get('pairs')} pairs; "
+                    f"by gap {bins}"
+                )
+        lines.append("")
+        if "ranking" in pictures:
+            lines += [f"![ranking by gap]({pictures['ranking']})", ""]
+    control = clean.get("control")
+    if control:
+        lines += [
+            "## Attribute control",
+            "",
+            f"{control['latents']} latents, r from -1 to 1 in {control['steps']} steps "
+            "(other r = 0). "
+            "Ridge = estimator fitted on real training meshes through the pipeline.",
+            "",
+            "| attribute | measure | rho mean ± sd | monotonic steps | dynamic range |",
+            "|---|---|---|---|---|",
+        ]
+        for name, entry in control.items():
+            if not isinstance(entry, dict):
+                continue
+            if "rho_mean" in entry:
+                lines.append(
+                    f"| {name} | ridge | {_fmt(entry['rho_mean'])} ± {_fmt(entry['rho_sd'])} | "
+                    f"{_fmt(entry['monotonic_rate'])} | {_fmt(entry['dynamic_range'])} |"
+                )
+            for g_name, g in entry.get("geometric", {}).items():
+                lines.append(
+                    f"| {name} | {g_name} | {_fmt(g['rho_mean'])} ± {_fmt(g['rho_sd'])} | "
+                    f"{_fmt(g['monotonic_rate'])} | {_fmt(g['dynamic_range'])} |"
+                )
+            lk = entry.get("leakage", {})
+            leaks = ", ".join(f"{k} {_fmt(v['leakage'])}" for k, v in lk.items() if k != "max")
+            near = _fmt(entry["sweep_nearest_real_mm"])
+            lines += [
+                "",
+                f"Leakage of {name} (|mean rho|): {leaks or '—'}; sweep meshes are {near} mm "
+                "from the nearest training mesh.",
+                "",
+            ]
+            if not entry.get("ridge_trusted", True):
+                lines += [
+                    f"**Ridge numbers for {name} are not trustworthy**: the sweep meshes are "
+                    f"{_fmt(entry['sweep_nearest_real_ratio'])}× further from the nearest "
+                    "training mesh than held-out real meshes are, and a linear estimator "
+                    "extrapolates wildly off the data; read the geometric measures.",
+                    "",
+                ]
+            for key in (f"control_{name}", f"sweep_{name}"):
+                if key in pictures:
+                    lines += [f"![{key}]({pictures[key]})", ""]
+    est = clean.get("estimator", {})
+    rows = [(k, v) for k, v in est.items() if isinstance(v, dict)]
+    if rows:
+        lines += ["## Estimator check (held-out real meshes through the pipeline)", "",
+                  "| attribute | RMSE | R² |", "|---|---|---|"]  # fmt: skip
+        lines += [f"| {k} | {_fmt(v['holdout_rmse'])} | {_fmt(v['holdout_r2'])} |" for k, v in rows]
+        lines.append("")
+    lines += [f"Seconds: {', '.join(f'{k} {v:.1f}' for k, v in clean['seconds'].items())}.", ""]
+    path = out / "report.md"
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines))
+    return path

@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo demo-train test lint bench clean
+.PHONY: setup browser demo demo-train test lint bench clean
 
 setup: $(STAMP)
 
@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet -e '.[test,viewer]'
 	touch $(STAMP)
 
 demo: setup
@@ -24,7 +24,19 @@ demo: setup
 demo-train: setup
 	$(PY) -m rank3dgan.demo --train $(if $(STEPS),--steps $(STEPS))
 
-test: setup
+# Debian's Chromium for the viewer's browser test (tests/viewer/test_browser.py, skipped without
+# it): installed only when /usr/bin/chromium is missing and apt-get is there; never fails the build.
+browser:
+	@if [ ! -x /usr/bin/chromium ] && command -v apt-get >/dev/null 2>&1; then \
+	  sudo=$$([ "$$(id -u)" = 0 ] || echo sudo -n); \
+	  echo "browser: installing Debian's chromium and chromium-driver"; \
+	  { $$sudo apt-get install -y -qq chromium chromium-driver >/dev/null 2>&1 || \
+	    { $$sudo apt-get update -qq >/dev/null 2>&1 && \
+	      $$sudo apt-get install -y -qq chromium chromium-driver >/dev/null 2>&1; }; } || \
+	  echo "browser: could not install chromium; the browser test will be skipped"; \
+	fi
+
+test: setup browser
 	$(VENV)/bin/ruff format --check src tests benchmarks
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(VENV)/bin/pytest

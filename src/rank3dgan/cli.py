@@ -444,6 +444,23 @@ def _add_evaluation_parsers(sub: argparse._SubParsersAction) -> None:
     fcn.set_defaults(func=_cmd_train_fcn)
 
 
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    from rank3dgan.data.inspect import inspect_dataset
+
+    info = inspect_dataset(args.data, args.out, args.count)
+    if args.json:
+        print(json.dumps(info))
+        return 0
+    print(info["summary"])
+    for row in info["attributes"]:
+        print(
+            f"  {row['attribute']}: min {row['min']:.3f}, mean {row['mean']:.3f},"
+            f" max {row['max']:.3f}"
+        )
+    print(f"pictures: {info['pictures']['meshes']}, {info['pictures']['charts']}")
+    return 0
+
+
 def _cmd_export(args: argparse.Namespace) -> int:
     from rank3dgan.training.checkpoint import export_model
 
@@ -555,6 +572,17 @@ def build_parser() -> argparse.ArgumentParser:
     prep.add_argument("--batch", type=int, default=512, help="meshes generated per step")
     prep.add_argument("--quiet", action="store_true", help="no progress output")
     prep.set_defaults(func=_cmd_prepare)
+
+    insp = sub.add_parser(
+        "inspect",
+        help="describe a dataset directory and render a few meshes and their charts",
+        description="Print what a dataset holds and write meshes.png and charts.png.",
+    )
+    insp.add_argument("data", help="dataset directory")
+    insp.add_argument("--out", help="folder for the pictures (out/inspect/<name>)")
+    insp.add_argument("--count", type=int, default=6, help="meshes in the picture (6)")
+    insp.add_argument("--json", action="store_true", help="print one JSON object")
+    insp.set_defaults(func=_cmd_inspect)
 
     export = sub.add_parser(
         "export-model",

@@ -1,0 +1,65 @@
+"""`rank3dgan prepare`, `inspect` and `charts roundtrip --data` as real processes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+from PIL import Image
+
+
+def run(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "rank3dgan", *map(str, args)], capture_output=True, text=True
+    )
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("data") / "lite"
+    result = run(
+        "prepare", "--source", "anny-body-lite", "--attributes", "weight", "--meshes", 60,
+        "--pairs", 20, "--seed", 0, "--out", out,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert "60 meshes" in result.stdout and "prepare: 60/60" in result.stderr
+    return out
+
+
+def test_roundtrip_over_a_dataset(dataset):
+    result = run("charts", "roundtrip", "--data", dataset, "--count", 3, "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["meshes"] == 3 and report["flatten"] == "template"
+    assert report["flipped_triangles"] == 0 and report["coverage_ok"]
+    assert 0 < report["mean_mm"] < 10  # template W on meshes of one topology (lite: ~5 mm)
+    own = json.loads(
+        run("charts", "roundtrip", "--data", dataset, "--count", 2, "--flatten", "per-mesh",
+            "--json").stdout
+    )  # fmt: skip
+    assert own["flatten"] == "per-mesh" and own["mean_mm"] > 0
+
+
+def test_inspect_prints_and_renders(dataset, tmp_path):
+    result = run("inspect", dataset, "--out", tmp_path, "--count", 4, "--json")
+    assert result.returncode == 0, result.stderr
+    info = json.loads(result.stdout)
+    assert info["meshes"] == 60 and info["attributes"][0]["attribute"] == "weight"
+    labels = info["pair_labels"]["weight"]
+    assert labels["more"] + labels["less"] + labels["not_compared"] == 20
+    for png in info["pictures"].values():
+        assert Image.open(png).size[0] > 100
+
+
+def test_dataset_errors_are_one_line(tmp_path):
+    for args in (
+        ("inspect", tmp_path / "missing"),
+        ("charts", "roundtrip", "--data", tmp_path / "missing"),
+        ("prepare", "--source", "nope", "--out", tmp_path / "x"),
+    ):
+        result = run(*args)
+        assert result.returncode == 2 and "Traceback" not in result.stderr
+        assert result.stderr.startswith("rank3dgan: error:")
+    assert not (tmp_path / "x").exists()

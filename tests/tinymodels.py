@@ -1,0 +1,42 @@
+"""A tiny freshly trained checkpoint for application tests: the cpu-body preset shrunk to a few
+thousand parameters and 3 steps on 40 anny-body-lite meshes (about 5 s on one thread).
+
+The same recipe as tests/apps/conftest.py, as plain functions so that other test folders
+(tests/viewer) can build one without copying it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+TINY = dict(
+    latent_dim=8,
+    batch_size=4,
+    pair_batch_size=2,
+    encoder_steps=2,
+    log_every=1,
+    eval_every=100,
+    sample_every=0,
+    checkpoint_every=100,
+    sample_count=1,
+    sweep_points=2,
+    generator_widths=(8, 8, 8, 8),
+    critic_widths=(8, 8, 8, 8),
+)
+"""Overrides of the cpu-body preset that make it tiny."""
+
+
+def tiny_dataset(out: Path, attributes: tuple[str, ...] = ("weight", "height")):
+    """A 40-mesh anny-body-lite dataset directory ranking ``attributes``."""
+    from rank3dgan.data import prepare_dataset
+
+    return prepare_dataset(
+        "anny-body-lite", out, n_meshes=40, n_pairs=40, attributes=attributes, seed=0
+    )
+
+
+def tiny_checkpoint(data: Path, run: Path, attributes: tuple[str, ...] = ("weight", "height")):
+    """RUN/checkpoint-last.pt of cpu-body shrunk to 3 steps (``TINY``), ranking ``attributes``."""
+    from rank3dgan.training import train
+
+    return train("cpu-body", data, run, steps=3, overrides=dict(TINY, attributes=attributes))

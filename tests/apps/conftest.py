@@ -7,20 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-TINY = dict(
-    latent_dim=8,
-    batch_size=4,
-    pair_batch_size=2,
-    encoder_steps=2,
-    log_every=1,
-    eval_every=100,
-    sample_every=0,
-    checkpoint_every=100,
-    sample_count=1,
-    sweep_points=2,
-    generator_widths=(8, 8, 8, 8),
-    critic_widths=(8, 8, 8, 8),
-)
+import tinymodels
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -35,22 +22,13 @@ def one_thread():
 
 @pytest.fixture(scope="session")
 def tiny_dataset(tmp_path_factory):
-    from rank3dgan.data import prepare_dataset
-
-    out = tmp_path_factory.mktemp("apps") / "data"
-    return prepare_dataset(
-        "anny-body-lite", out, n_meshes=40, n_pairs=40, attributes=("weight", "height"), seed=0
-    )
+    return tinymodels.tiny_dataset(tmp_path_factory.mktemp("apps") / "data")
 
 
 @pytest.fixture(scope="session")
 def tiny_checkpoint(tiny_dataset, tmp_path_factory):
     """RUN/checkpoint-last.pt of cpu-body shrunk to 3 steps, ranking weight and height."""
-    from rank3dgan.training import train
-
-    run = tmp_path_factory.mktemp("apps") / "run"
-    overrides = dict(TINY, attributes=("weight", "height"))
-    return train("cpu-body", tiny_dataset.path, run, steps=3, overrides=overrides)
+    return tinymodels.tiny_checkpoint(tiny_dataset.path, tmp_path_factory.mktemp("apps") / "run")
 
 
 @pytest.fixture(scope="session")

@@ -464,7 +464,8 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 def _cmd_export(args: argparse.Namespace) -> int:
     from rank3dgan.training.checkpoint import export_model
 
-    out = export_model(args.checkpoint, args.out, {"note": args.note} if args.note else None)
+    extra = {"note": args.note} if args.note else None
+    out = export_model(args.checkpoint, args.out, extra, half=args.half)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
     return 0
 
@@ -593,6 +594,9 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("checkpoint", help="training checkpoint (e.g. RUN/checkpoint-last.pt)")
     export.add_argument("out", help="the .pt file to write")
     export.add_argument("--note", help="free text stored in the file's info")
+    export.add_argument(
+        "--half", action="store_true", help="store weights as float16 (half the size)"
+    )
     export.set_defaults(func=_cmd_export)
     _add_train_parser(sub)
     _add_apps_parsers(sub)

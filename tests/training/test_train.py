@@ -137,6 +137,11 @@ def _check_export(path: Path, model, z, r, tmp_path: Path) -> None:
     assert slim.stat().st_size < path.stat().st_size
     assert "optim_generator" not in read_checkpoint(slim) and read_checkpoint(slim)["info"]
     assert torch.equal(load_checkpoint(slim).meshes(z, r), model.meshes(z, r))
+    half = export_model(path, tmp_path / "half.pt", half=True)
+    assert half.stat().st_size < slim.stat().st_size
+    again = load_checkpoint(half).meshes(z, r)
+    assert torch.equal(again, load_checkpoint(half).meshes(z, r))  # deterministic after the cast
+    assert (again - model.meshes(z, r)).abs().max() < 0.05  # float16 weights: within 5 cm
 
 
 def test_resume_gives_the_same_weights_as_an_uninterrupted_run(datasets, tmp_path):

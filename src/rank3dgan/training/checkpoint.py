@@ -250,7 +250,10 @@ SHIPPED_KEYS = (
 
 
 def export_model(
-    path: str | os.PathLike, out: str | os.PathLike, extra: dict | None = None
+    path: str | os.PathLike,
+    out: str | os.PathLike,
+    extra: dict | None = None,
+    half: bool = False,
 ) -> Path:
     """Write a slim copy of a checkpoint holding only what :func:`load_checkpoint` needs.
 
@@ -261,6 +264,8 @@ def export_model(
         path: a training checkpoint.
         out: the file to write (atomically).
         extra: JSON-friendly metadata stored under ``"info"`` (e.g. the training command).
+        half: store the network weights as float16 (half the size; they are cast back to
+            float32 on load, so generation stays deterministic).
 
     Returns:
         The written path.
@@ -270,5 +275,10 @@ def export_model(
     if missing:
         raise TrainingError(f"{path}: checkpoint lacks {missing}; is it from `rank3dgan train`?")
     slim = {k: state[k] for k in SHIPPED_KEYS}
-    slim["info"] = dict(extra or {})
+    if half:
+        for key in ("generator_ema", "critic", "encoder"):
+            slim[key] = {
+                name: t.half() if t.is_floating_point() else t for name, t in slim[key].items()
+            }
+    slim["info"] = dict(extra or {}, half=half)
     return save_checkpoint(slim, out)

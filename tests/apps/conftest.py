@@ -5,19 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 import tinymodels
-
-
-@pytest.fixture(scope="session", autouse=True)
-def one_thread():
-    """Tiny models run faster on one thread on a busy 2-core machine (OpenMP threads wait on
-    each other)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="session")

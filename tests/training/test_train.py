@@ -53,16 +53,6 @@ def shrunk(preset: str, **extra) -> dict:
     return dict(QUICK, generator_widths=g, critic_widths=d, **extra)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    """Tiny models run faster on one thread, and much faster on a busy 2-core machine, where
-    OpenMP threads wait on each other."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 @pytest.fixture(scope="module")
 def datasets(tmp_path_factory):
     from rank3dgan.data import prepare_dataset

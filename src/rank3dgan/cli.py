@@ -76,7 +76,8 @@ def _cmd_roundtrip(args: argparse.Namespace) -> int:
         print(json.dumps(report) if args.json else _roundtrip_line(report))
         return 0
     size = 64 if args.size is None else args.size
-    report = roundtrip_file(args.mesh, _structure(args), size, args.units, args.solver)
+    structure = _structure(args) if args.landmarks or args.triplets else None
+    report = roundtrip_file(args.mesh, structure, size, args.units, args.solver)
     if args.json:
         print(json.dumps(report))
     else:

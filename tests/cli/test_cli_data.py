@@ -63,3 +63,21 @@ def test_dataset_errors_are_one_line(tmp_path):
         assert result.returncode == 2 and "Traceback" not in result.stderr
         assert result.stderr.startswith("rank3dgan: error:")
     assert not (tmp_path / "x").exists()
+
+
+def test_roundtrip_of_a_builtin_template_needs_no_structure(dataset, tmp_path):
+    import trimesh
+
+    from rank3dgan.data import load_dataset
+
+    ds = load_dataset(dataset)
+    path = tmp_path / "lite.obj"
+    trimesh.Trimesh(ds.verts[0], ds.faces, process=False).export(path)
+    result = run("charts", "roundtrip", path, "--size", 32, "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["n_charts"] == ds.structure.n_charts and report["flipped_triangles"] == 0
+    other = tmp_path / "ico.obj"
+    trimesh.creation.icosphere(2).export(other)
+    result = run("charts", "roundtrip", other)
+    assert result.returncode == 2 and "give the chart structure" in result.stderr

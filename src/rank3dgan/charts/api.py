@@ -64,15 +64,49 @@ def write_charts(
     return summary
 
 
+BUILTIN_TEMPLATES = ("anny-body", "anny-body-lite", "anny-face")
+
+
+def builtin_structure(faces: np.ndarray) -> ChartStructure | None:
+    """The shipped structure of the built-in template with exactly these faces, if any.
+
+    Args:
+        faces: shape (F, 3).
+
+    Returns:
+        The structure of the matching anny template, or None.
+    """
+    from rank3dgan.data import get_source
+
+    for name in BUILTIN_TEMPLATES:
+        template = get_source(name).template()
+        if template.faces.shape == faces.shape and np.array_equal(template.faces, faces):
+            return template.structure
+    return None
+
+
 def roundtrip_file(
     mesh_path: str | Path,
-    structure: ChartStructure,
+    structure: ChartStructure | None,
     size: int,
     units: str = "m",
     solver: str = "auto",
 ) -> dict:
-    """Round-trip report of a mesh file (see :func:`rank3dgan.charts.roundtrip.roundtrip`)."""
+    """Round-trip report of a mesh file (see :func:`rank3dgan.charts.roundtrip.roundtrip`).
+
+    Without a structure, a mesh with the faces of a built-in anny template (``anny-body``,
+    ``anny-body-lite``, ``anny-face``) uses that template's shipped landmarks and triplets.
+    """
+    from rank3dgan.charts.structure import StructureError
+
     mesh = load_mesh(mesh_path)
+    if structure is None:
+        structure = builtin_structure(mesh.faces)
+        if structure is None:
+            raise StructureError(
+                f"{mesh.name}: give the chart structure: --landmarks VERTEX_ID ... and --triplets"
+                " a,b,c ... (only meshes with the faces of a built-in anny template have one)"
+            )
     return roundtrip(mesh.verts, mesh.faces, structure, size, units, solver, name=mesh.name)
 
 

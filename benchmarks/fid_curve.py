@@ -98,7 +98,8 @@ def main() -> None:
     real_features = net.features(
         _real_charts(template_sampler(ds), np.asarray(ds.verts[held], dtype=np.float32))
     ).numpy()
-    overrides = QUICK if args.quick else {}
+    # The curve needs no encoder (it would train after every chunk) and no sample renders.
+    overrides = QUICK if args.quick else {"encoder_steps": 0, "sample_every": 0}
     results = {}
     for preset in (args.preset, f"{args.preset}-uncond"):
         results[preset] = curve(

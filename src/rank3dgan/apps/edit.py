@@ -148,15 +148,7 @@ def edit(
         files, drawn = write_output(
             stage, loaded, verts, stems, fmt, grid, record, {"input": verts_in}, size
         )
-    out = Path(out)
-    return GenerateResult(
-        out=out,
-        files=[out / f for f in files],
-        grid=out / "grid.png" if drawn else None,
-        latents=out / "latents.json",
-        verts=verts,
-        info=info,
-    )
+    return GenerateResult.folder(out, files, drawn, verts, info)
 
 
 def transfer(

@@ -51,6 +51,26 @@ class GenerateResult:
     info: dict[str, Any] = field(default_factory=dict)
     """Command-specific numbers (e.g. edit's encoded r)."""
 
+    @classmethod
+    def folder(
+        cls,
+        out: str | os.PathLike,
+        files: list[str],
+        drawn: bool,
+        verts: np.ndarray,
+        info: dict[str, Any] | None = None,
+    ) -> GenerateResult:
+        """The result of ``write_output`` into the folder ``out``."""
+        out = Path(out)
+        return cls(
+            out=out,
+            files=[out / f for f in files],
+            grid=out / "grid.png" if drawn else None,
+            latents=out / "latents.json",
+            verts=verts,
+            info=dict(info or {}),
+        )
+
 
 def r_tag(name: str, value: float, digits: int = 3) -> str:
     """``weight+0.500``: an attribute value in a file name."""
@@ -258,14 +278,7 @@ def generate(
         )
         grid = {"rows": rows, "cols": cols, "cells": list(range(len(stems))), "labels": labels}
         files, drawn = write_output(stage, loaded, verts, stems, fmt, grid, record, size=size)
-    out = Path(out)
-    return GenerateResult(
-        out=out,
-        files=[out / f for f in files],
-        grid=out / "grid.png" if drawn else None,
-        latents=out / "latents.json",
-        verts=verts,
-    )
+    return GenerateResult.folder(out, files, drawn, verts)
 
 
 def regenerate_to(
@@ -292,11 +305,4 @@ def regenerate_to(
     record = dict(record, mesh_format=fmt, checkpoint=str(loaded.path))
     with staged_dir(out, overwrite) as stage:
         files, drawn = write_output(stage, loaded, verts, stems, fmt, grid, record, size=size)
-    out = Path(out)
-    return GenerateResult(
-        out=out,
-        files=[out / f for f in files],
-        grid=out / "grid.png" if drawn else None,
-        latents=out / "latents.json",
-        verts=verts,
-    )
+    return GenerateResult.folder(out, files, drawn, verts)

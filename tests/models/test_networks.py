@@ -63,6 +63,30 @@ def test_generator_output_is_invariant_zero_mean_and_landmark_consistent(project
         torch.testing.assert_close(group, group[:, :1].expand_as(group), rtol=0, atol=1e-5)
 
 
+def test_chart_offset_makes_the_offset_charts_landmark_consistent():
+    """Residual normalisation: G makes deviations from the mean chart, and the landmark layer
+    must act on deviation + mean (an affine image of the mesh), not on the deviation alone."""
+    from rank3dgan.models.projection import SymmetryProjection
+
+    cfg = replace(TINY.generator, landmark_gamma=0.0, zero_mean=False)
+    offset = SymmetryProjection("sphere", "mean")(torch.randn(1, 3, 3, 8, 8))[0]
+    torch.manual_seed(0)
+    g = Generator(cfg, tiny_structure(), torch.tensor([1.0, 0.5, 2.0]), offset).eval()
+    charts = g(*sample(cfg)).charts + offset
+    for image in orbit(charts, "sphere"):
+        torch.testing.assert_close(image, charts, rtol=0, atol=1e-6)
+    s = g.landmarks.structure
+    slots = s.gather(charts.double())
+    scale, shift = solve_scale_translation(slots, s, 0, 0.0, torch.ones(3))
+    aligned = scale[:, s.slot_chart, None] * slots + shift[:, s.slot_chart]
+    for landmark in range(s.num_landmarks):
+        group = aligned[:, s.slot_landmark == landmark]
+        torch.testing.assert_close(group, group[:, :1].expand_as(group), rtol=0, atol=1e-5)
+    assert "chart_offset" not in g.state_dict()  # rebuilt from the normaliser on loading
+    with pytest.raises(ValueError, match="chart_offset must have shape"):
+        Generator(cfg, tiny_structure(), None, offset[:2])
+
+
 def test_landmark_layer_follows_the_epoch():
     g, _, cfg = tiny_models(landmark_start_epoch=3)
     g.eval()

@@ -90,6 +90,8 @@ def test_gradient_penalty_of_a_linear_critic_by_hand():
     real, fake = torch.randn(2, 5, 2).unbind(0)
     gp = gradient_penalty(lambda x: x @ w, real, fake, weight=10.0)
     assert gp.item() == pytest.approx(10.0 * (5.0 - 1.0) ** 2)
+    smooth = gradient_penalty(lambda x: x @ w, real, fake, weight=0.5, target=0.0)
+    assert smooth.item() == pytest.approx(0.5 * 5.0**2)  # the rank head's smoothness penalty
 
 
 def slow_gradient_penalty(critic, real, fake, log_real, log_fake, alpha):

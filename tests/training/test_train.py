@@ -76,6 +76,7 @@ DATA_OF = {
     "paper-body64": "body",
     "paper-face128": "face",
     "cpu-body-global-scale": "lite",
+    "paper-body64-residual": "body",
 }
 
 
@@ -85,6 +86,9 @@ def test_preset_trains_saves_resumes_and_generates(preset, datasets, tmp_path):
     extra = {"landmark_start_epoch": 0} if preset == "paper-body64" else {}
     if preset == "cpu-body-global-scale":  # G predicts per-chart log-scales, D sees them
         preset, extra = "cpu-body", {"normalization": "per-mesh", "global_scale": True}
+    if preset == "paper-body64-residual":  # landmark layer on deviations + mean chart, rank GP
+        preset = "paper-body64"
+        extra = {"landmark_start_epoch": 0, "normalization": "residual", "rank_gp_weight": 1.0}
     if preset == "cpu-body" and not extra:
         extra["sample_every"] = 2  # one preset renders its r sweep (numba compile, seconds)
     overrides = shrunk(preset, **extra)
@@ -94,6 +98,9 @@ def test_preset_trains_saves_resumes_and_generates(preset, datasets, tmp_path):
     assert config["preset"] == preset and config["total_steps"] == 2
     records = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines()]
     assert [r["step"] for r in records if "loss/critic" in r] == [1, 2]
+    rank_gp = [r["loss/rank_gp"] for r in records if "loss/rank_gp" in r]
+    assert len(rank_gp) == (2 if extra.get("rank_gp_weight") else 0)
+    assert all(v > 0 for v in rank_gp)
     assert bool(list(run.glob("samples/*.png"))) == ("sample_every" in extra)
     train(preset, datasets[DATA_OF[preset]], run, steps=3, overrides=overrides, resume=True)
     state = read_checkpoint(run / "checkpoint-last.pt")
@@ -214,6 +221,22 @@ def test_bad_arguments_get_clear_errors(datasets, tmp_path, capsys):
         load_checkpoint(bad)
 
 
+def test_resume_treats_fields_a_checkpoint_lacks_as_defaults(tmp_path):
+    from rank3dgan.training.config import config_to_dict, get_preset
+    from rank3dgan.training.loop import check_resumable
+
+    def resolved(config):
+        return {"preset": "cpu-body", "config": config, "dataset": {"content_hash": "abc"}}
+
+    new = config_to_dict(get_preset("cpu-body"))
+    old = {k: v for k, v in new.items() if k != "rank_gp_weight"}  # written before the field
+    check_resumable({"resolved": resolved(old)}, resolved(new), tmp_path / "c.pt")
+    with pytest.raises(TrainingError, match=r"rank_gp_weight: 0.0 -> 1.0"):
+        check_resumable(
+            {"resolved": resolved(old)}, resolved({**new, "rank_gp_weight": 1.0}), tmp_path
+        )
+
+
 def test_dry_run_prints_the_resolved_config(datasets, tmp_path, capsys):
     code = cli_main(["train", "--preset", "paper-body64", "--data", str(datasets["body"]),
                      "--out", str(tmp_path / "r"), "--dry-run"])  # fmt: skip
@@ -247,6 +270,13 @@ def test_normalizers_invert_and_standardise():
     assert log_scale is None
     torch.testing.assert_close(dataset.denormalize(x), charts)
     torch.testing.assert_close(x.mean(dim=(0, 3, 4)), torch.zeros(3, 3), atol=1e-5, rtol=0)
+    torch.testing.assert_close(x.std(dim=(0, 2, 3, 4), correction=0), torch.ones(3))
+    residual = ChartNormalizer.fit(charts, "residual")
+    x, log_scale = residual.normalize(charts)
+    assert log_scale is None and residual.mean.shape == (3, 3, 8, 8)
+    torch.testing.assert_close(residual.denormalize(x), charts)
+    torch.testing.assert_close(residual.mean, charts.mean(0))  # the mean chart, pixel by pixel
+    torch.testing.assert_close(x.mean(0), torch.zeros(3, 3, 8, 8), atol=1e-5, rtol=0)
     torch.testing.assert_close(x.std(dim=(0, 2, 3, 4), correction=0), torch.ones(3))
     per_mesh = ChartNormalizer.fit(charts, "per-mesh", global_scale=True)
     x, log_scale = per_mesh.normalize(charts)

@@ -45,6 +45,10 @@ class Generator(nn.Module):
             ``config.landmark_start_epoch`` is None.
         chart_std: data per-chart std sigma_k, shape (K,), for the landmark layer's scale prior;
             ones when None. With ``global_scale`` the prior uses ``chart_std * exp(log_scale)``.
+        chart_offset: what to add to the output charts, shape (K, 3, n, n), so that they are
+            a per-chart affine image of the mesh, which the landmark layer assumes: the
+            normalised mean chart under residual normalisation (G makes deviations from it);
+            None (zero) when G makes charts that are affine images already.
     """
 
     def __init__(
@@ -52,6 +56,7 @@ class Generator(nn.Module):
         config: GeneratorConfig,
         structure: LandmarkStructure | None = None,
         chart_std: Tensor | None = None,
+        chart_offset: Tensor | None = None,
     ) -> None:
         super().__init__()
         self.config = config
@@ -87,6 +92,16 @@ class Generator(nn.Module):
                 structure, config.landmark_gamma, chart_std, config.landmark_start_epoch
             )
         self.zero_mean = ZeroMean() if config.zero_mean else nn.Identity()
+        if chart_offset is not None:
+            n = config.chart_size
+            if tuple(chart_offset.shape) != (config.num_charts, 3, n, n):
+                raise ValueError(
+                    f"chart_offset must have shape ({config.num_charts}, 3, {n}, {n}), got "
+                    f"{tuple(chart_offset.shape)}"
+                )
+            chart_offset = chart_offset.detach().float()
+        # Rebuilt from the normalisation statistics with the network, so not in the state dict.
+        self.register_buffer("chart_offset", chart_offset, persistent=False)
         reference_init_(self)
 
     def set_epoch(self, epoch: int) -> None:
@@ -125,5 +140,8 @@ class Generator(nn.Module):
         if self.landmarks is not None:
             if log_scale is not None:
                 chart_std = self.landmarks.chart_std * torch.exp(log_scale)  # (B, K)
-            charts = self.landmarks(charts, chart_std)
+            if self.chart_offset is None:
+                charts = self.landmarks(charts, chart_std)
+            else:
+                charts = self.landmarks(charts + self.chart_offset, chart_std) - self.chart_offset
         return GeneratorOutput(self.zero_mean(charts), log_scale)

@@ -20,7 +20,7 @@ class TrainingError(ValueError):
     """A training request that cannot run as given; the message names the fix."""
 
 
-NORMALIZATIONS = ("dataset", "per-mesh")
+NORMALIZATIONS = ("dataset", "residual", "per-mesh")
 
 
 @dataclass(frozen=True)
@@ -56,7 +56,14 @@ class TrainConfig:
     normalization: str = "dataset"
     """Chart normalisation: "dataset" (per chart+channel mean and per chart std over the training
     set; charts keep per-mesh offsets and relative scale, meshes come back metric, G has no
-    zero-mean layer) or "per-mesh" (reference: each chart's own mean and std)."""
+    zero-mean layer), "residual" (the training set's mean chart, pixel by pixel, and the per
+    chart std of the residuals: G makes each mesh's deviation from the average mesh; metric,
+    no zero-mean layer) or "per-mesh" (reference: each chart's own mean and std)."""
+    residual_std: float = 1.0
+    """Std of the normalised charts under "residual" normalisation. Small values (0.1) match
+    the scale of G's output at initialisation (~0.06) and keep the distance between real and
+    generated charts near the gradient penalty's unit slope (at 1, 24 charts of 32^2 put them
+    ~250 apart and the penalty cannot hold the critic near 1-Lipschitz: GP terms of ~1000)."""
     global_scale: bool = False
     """G also outputs per-chart log-scales and D sees them (per-mesh normalisation only: there
     they restore the scale it removes; under "dataset" the scale is already in the charts)."""
@@ -74,6 +81,11 @@ class TrainConfig:
     """Critic steps per generator step."""
     gp_weight: float = 10.0
     """lambda, weight of the WGAN-GP gradient penalty."""
+    rank_gp_weight: float = 0.0
+    """Weight of a penalty mean ||grad_x rank(x_hat)||^2 on D's rank scores at the WGAN-GP
+    interpolates (0: off, as the reference). It keeps the ranker from rising along directions
+    real meshes never vary in, which G otherwise exploits (r then changes D's score, not the
+    attribute)."""
     rank_weight: float = 1.0
     """nu, weight of the generated-pair rank loss in L_G (the real-pair loss in L_D has 1)."""
     lr_generator: float = 1e-4
@@ -116,9 +128,11 @@ class TrainConfig:
             )
         if self.global_scale and self.normalization != "per-mesh":
             raise TrainingError(
-                "global_scale needs normalization='per-mesh' (dataset normalisation keeps the "
+                "global_scale needs normalization='per-mesh' (dataset and residual keep the "
                 "scale in the charts); set normalization=per-mesh or global_scale=false"
             )
+        if not self.residual_std > 0:
+            raise TrainingError(f"residual_std must be > 0, got {self.residual_std}")
         for name in ("batch_size", "n_critic", "sample_count", "sweep_points"):
             if getattr(self, name) < 1:
                 raise TrainingError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -198,9 +212,12 @@ _BODY_CPU = dict(
     top_convs=0,
     projection="mean",
     landmark_start_epoch=None,
-    # Measured (report of issue 4, 100 steps each): held-out rank accuracy 1.00 at step 50
-    # with per-mesh normalisation, 0.64 / 0.68 at steps 50 / 100 with dataset statistics.
-    normalization="per-mesh",
+    # Residual normalisation at std 0.03 (measured, lite3000, 400 steps): gradient-penalty
+    # terms 0.4-2.6 instead of 25-800 with per-mesh or unit-std statistics; held-out rank
+    # accuracy 0.997; mean-FID 0.30 (per-mesh: 0.79 after 2,000 steps); and generated meshes
+    # come back metric (pipeline round trip 5.4 mm; per-mesh statistics: 113 mm).
+    normalization="residual",
+    residual_std=0.03,
     batch_size=32,
     pair_batch_size=16,
     pairs_share_z=True,
@@ -236,7 +253,7 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
         sample_every=2000,
     ),
     # 2 CPU cores, <= 45 min (notes/cpu-feasibility.md): lite body, 24 charts at 32^2, one conv
-    # per block, orbit mean, per-mesh normalisation, 32 singles + 16 pairs, Adam 2e-4,
+    # per block, orbit mean, residual normalisation, 32 singles + 16 pairs, Adam 2e-4,
     # shared-z generated pairs.
     "cpu-body": TrainConfig(**_BODY_CPU),
     # The same idea for faces: one expression (happy), one disk chart at 64^2 (1,789 vertices

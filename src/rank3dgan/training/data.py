@@ -24,14 +24,19 @@ class ChartNormalizer:
     """Chart normalisation and its inverse (DESIGN.md §4).
 
     "dataset": x = (c - mean_kc) / std_k with training-set statistics; the inverse is exact,
-    so generated charts come back metric. "per-mesh" (reference): x = (c - own mean) / own std;
-    the inverse uses the average statistics, times exp(log_scale) when G predicts a scale.
+    so generated charts come back metric. "residual": x = (c - mean chart) / std_k, the mean
+    chart taken pixel by pixel over the training set and std_k the per-chart std of what is
+    left, so x is each mesh's deviation from the average mesh (exact inverse, metric, and the
+    between-mesh variation the rank head must see is O(1) instead of a few per cent of the
+    chart's extent). "per-mesh" (reference): x = (c - own mean) / own std; the inverse uses the
+    average statistics, times exp(log_scale) when G predicts a scale.
     """
 
     mode: str
     """"dataset" or "per-mesh"."""
     mean: Tensor
-    """Per chart and channel mean, shape (K, 3) (average of per-mesh means for "per-mesh")."""
+    """Per chart and channel mean, shape (K, 3) (average of per-mesh means for "per-mesh"), or
+    the mean chart, shape (K, 3, n, n), for "residual"."""
     std: Tensor
     """Per chart std, shape (K,) (average of per-mesh stds for "per-mesh")."""
     global_scale: bool = False
@@ -39,16 +44,23 @@ class ChartNormalizer:
 
     @classmethod
     def fit(
-        cls, charts: Tensor, mode: str, global_scale: bool = False, chunk: int = 256
+        cls,
+        charts: Tensor,
+        mode: str,
+        global_scale: bool = False,
+        chunk: int = 256,
+        target_std: float = 1.0,
     ) -> ChartNormalizer:
         """Statistics of raw training charts.
 
         Args:
             charts: raw charts (N, K, 3, n, n), or any object whose slices ``charts[a:b]``
                 give such tensors (e.g. :meth:`ChartData.raw_train`).
-            mode: "dataset" or "per-mesh".
+            mode: "dataset", "residual" or "per-mesh".
             global_scale: see the field.
             chunk: meshes per pass (float64 accumulation).
+            target_std: std of the normalised charts over the training set ("dataset" and
+                "residual"): ``std`` is the data's per-chart std divided by it.
         """
         n_total = len(charts)
         if n_total == 0:
@@ -58,7 +70,9 @@ class ChartNormalizer:
         for a in range(0, n_total, chunk):
             c = charts[a : a + chunk].double()  # (b, K, 3, n, n)
             own_mean = c.mean(dim=(-1, -2))  # (b, K, 3)
-            if mode == "dataset":
+            if mode == "residual":
+                sums = c.sum(0) if sums is None else sums + c.sum(0)  # (K, 3, n, n)
+            elif mode == "dataset":
                 sums = own_mean.sum(0) if sums is None else sums + own_mean.sum(0)
             else:
                 own_std = (c - own_mean[..., None, None]).std(dim=(-1, -2, -3), correction=0)
@@ -67,13 +81,14 @@ class ChartNormalizer:
             count += len(c)
         if mode == "per-mesh":
             return cls(mode, (means / count).float(), (stds / count).float(), global_scale)
-        mean = sums / count  # (K, 3)
+        mean = sums / count  # (K, 3) or (K, 3, n, n)
+        planes = mean if mode == "residual" else mean[:, :, None, None]
         sq = None
         for a in range(0, n_total, chunk):
-            d = charts[a : a + chunk].double() - mean[:, :, None, None]
+            d = charts[a : a + chunk].double() - planes
             part = (d**2).mean(dim=(-1, -2, -3)).sum(0)  # (K,)
             sq = part if sq is None else sq + part
-        std = torch.sqrt(sq / count).clamp_min(STAT_EPS)
+        std = torch.sqrt(sq / count).clamp_min(STAT_EPS) / target_std
         return cls(mode, mean.float(), std.float(), False)
 
     def to(self, device: torch.device | str) -> ChartNormalizer:
@@ -81,10 +96,15 @@ class ChartNormalizer:
             self.mode, self.mean.to(device), self.std.to(device), self.global_scale
         )
 
+    @property
+    def mean_planes(self) -> Tensor:
+        """The mean as a chart-shaped tensor, (K, 3, 1, 1) or (K, 3, n, n) for "residual"."""
+        return self.mean if self.mean.dim() == 4 else self.mean[:, :, None, None]
+
     def normalize(self, charts: Tensor) -> tuple[Tensor, Tensor | None]:
         """Raw charts (B, K, 3, n, n) in metres -> normalised charts and log-scales (B, K)."""
-        if self.mode == "dataset":
-            return (charts - self.mean[:, :, None, None]) / self.std[:, None, None, None], None
+        if self.mode in ("dataset", "residual"):
+            return (charts - self.mean_planes) / self.std[:, None, None, None], None
         own_mean = charts.mean(dim=(-1, -2), keepdim=True)  # (B, K, 3, 1, 1)
         centred = charts - own_mean
         own_std = centred.std(dim=(-1, -2, -3), correction=0).clamp_min(STAT_EPS)  # (B, K)
@@ -97,7 +117,7 @@ class ChartNormalizer:
         std = self.std.expand(charts.shape[0], -1)  # (B, K)
         if log_scale is not None:
             std = std * torch.exp(log_scale)
-        return charts * std[:, :, None, None, None] + self.mean[:, :, None, None]
+        return charts * std[:, :, None, None, None] + self.mean_planes
 
     def state(self) -> dict:
         """Checkpoint form (tensors and strings only)."""

@@ -114,12 +114,17 @@ def resolve(
 
 
 def check_resumable(saved: dict[str, Any], resolved: dict[str, Any], path: Path) -> None:
-    """Refuse to resume a checkpoint written by another config or dataset."""
+    """Refuse to resume a checkpoint written by another config or dataset.
+
+    A field the checkpoint's config lacks (added to TrainConfig later) counts as its default.
+    """
     old, new = saved["resolved"], resolved
+    defaults = config_to_dict(TrainConfig())
+    old_config = {**defaults, **old["config"]}
     changed = [
         k
-        for k in sorted(set(old["config"]) | set(new["config"]))
-        if k not in RESUMABLE and old["config"].get(k) != new["config"].get(k)
+        for k in sorted(set(old_config) | set(new["config"]))
+        if k not in RESUMABLE and old_config.get(k) != new["config"].get(k)
     ]
     if old.get("preset") != new.get("preset"):
         changed.insert(0, "preset")
@@ -127,7 +132,7 @@ def check_resumable(saved: dict[str, Any], resolved: dict[str, Any], path: Path)
         changed.append("dataset")
     if changed:
         detail = ", ".join(
-            f"{k}: {old['config'].get(k, old.get(k))!r} -> {new['config'].get(k, new.get(k))!r}"
+            f"{k}: {old_config.get(k, old.get(k))!r} -> {new['config'].get(k, new.get(k))!r}"
             for k in changed
         )
         raise TrainingError(
@@ -208,8 +213,9 @@ def train(
     if state is not None:
         normalizer = ChartNormalizer.from_state(state["normalizer"])
     else:
+        target = config.residual_std if config.normalization == "residual" else 1.0
         normalizer = ChartNormalizer.fit(
-            data.raw_train(), config.normalization, config.global_scale
+            data.raw_train(), config.normalization, config.global_scale, target_std=target
         )
     norm = normalizer.to(dev)
 
@@ -362,6 +368,11 @@ def train(
             alpha = torch.rand(b_local, generator=gen).to(dev)
             loss_gp = gradient_penalty(lambda *x: D(*x).score, real, fake, config.gp_weight, alpha)
             loss_d = loss_wgan + loss_gp
+            if p_local and config.rank_gp_weight > 0:
+                loss_rank_gp = gradient_penalty(
+                    lambda *x: D(*x).rank.sum(1), real, fake, config.rank_gp_weight, alpha, 0.0
+                )
+                loss_d = loss_d + loss_rank_gp
             if p_local:
                 rank_i, rank_j = out.rank[2 * b_local :].chunk(2)
                 labels = labels.to(dev)
@@ -407,6 +418,8 @@ def train(
             if num_attr:
                 labels_g = (r[:half] > r[half : 2 * half]).long()
                 metrics["loss/rank_real"] = loss_rank_real.item() if p_local else float("nan")
+                if p_local and config.rank_gp_weight > 0:
+                    metrics["loss/rank_gp"] = loss_rank_gp.item()
                 metrics["loss/rank_fake"] = loss_rank_fake.item()
                 if p_local:
                     metrics["acc/rank_real"] = ranking_accuracy(rank_i, rank_j, labels)[0].item()

@@ -50,8 +50,9 @@ def gradient_penalty(
     fake: Tensor | Sequence[Tensor],
     weight: float = 10.0,
     alpha: Tensor | None = None,
+    target: float = 1.0,
 ) -> Tensor:
-    """WGAN-GP penalty weight * mean_b (||grad_x D(x_hat_b)|| - 1)^2 (Gulrajani et al. 2017).
+    """WGAN-GP penalty weight * mean_b (||grad_x D(x_hat_b)|| - target)^2 (Gulrajani et al.).
 
     x_hat = x + alpha (G - x) with one alpha ~ U(0, 1) per sample. Inputs are detached, and
     the graph is kept (``create_graph``), so the penalty trains every critic parameter the
@@ -66,6 +67,9 @@ def gradient_penalty(
         fake: generated inputs, same structure and shapes as ``real``.
         weight: lambda (reference 10).
         alpha: interpolation weights, shape (B,); drawn uniformly when None.
+        target: the gradient norm aimed at: 1 for the WGAN critic, 0 for a smoothness penalty
+            (e.g. on the rank head, so that its score cannot rise along directions the real
+            meshes never vary in).
 
     Returns:
         Scalar penalty, already multiplied by ``weight``.
@@ -85,7 +89,7 @@ def gradient_penalty(
     grads = torch.autograd.grad(scores.sum(), mixed, create_graph=True)
     flat = torch.cat([g.reshape(batch, -1) for g in grads], dim=1)  # (B, total input size)
     norms = torch.linalg.vector_norm(flat, dim=1)  # (B,)
-    return weight * ((norms - 1.0) ** 2).mean()
+    return weight * ((norms - target) ** 2).mean()
 
 
 def ranking_loss(scores_i: Tensor, scores_j: Tensor, labels: Tensor) -> Tensor:

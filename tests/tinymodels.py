@@ -22,6 +22,10 @@ TINY = dict(
     sweep_points=2,
     generator_widths=(8, 8, 8, 8),
     critic_widths=(8, 8, 8, 8),
+    # An untrained 8-channel G outputs values of ~0.5, not the ~0.06 of the preset's widths: at
+    # the preset's residual std of 0.03 its meshes would be ~3.5x the template's size, which
+    # the input checks of edit/transfer/upload refuse. At 1 they stay near the template.
+    residual_std=1.0,
 )
 """Overrides of the cpu-body preset that make it tiny."""
 

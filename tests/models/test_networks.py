@@ -44,6 +44,16 @@ def sample(cfg: GeneratorConfig, batch: int = 4):
     return z, r
 
 
+def assert_landmark_consistent(s: LandmarkStructure, charts: torch.Tensor) -> None:
+    """An exact per-chart scale-translation fit makes every landmark's copies coincide."""
+    slots = s.gather(charts.double())
+    scale, shift = solve_scale_translation(slots, s, 0, 0.0, torch.ones(3))
+    aligned = scale[:, s.slot_chart, None] * slots + shift[:, s.slot_chart]
+    for landmark in range(s.num_landmarks):
+        group = aligned[:, s.slot_landmark == landmark]
+        torch.testing.assert_close(group, group[:, :1].expand_as(group), rtol=0, atol=1e-5)
+
+
 @pytest.mark.parametrize("projection", ["max", "mean"])
 def test_generator_output_is_invariant_zero_mean_and_landmark_consistent(projection):
     g, _, cfg = tiny_models(projection=projection, landmark_gamma=0.0)
@@ -54,13 +64,7 @@ def test_generator_output_is_invariant_zero_mean_and_landmark_consistent(project
         assert torch.equal(image, charts)
     torch.testing.assert_close(charts.mean(dim=(-2, -1)), torch.zeros(4, 3, 3), atol=1e-6, rtol=0)
     # the zero-mean layer only shifts charts, so an exact s-t fit still exists
-    s = g.landmarks.structure
-    slots = s.gather(charts.double())
-    scale, shift = solve_scale_translation(slots, s, 0, 0.0, torch.ones(3))
-    aligned = scale[:, s.slot_chart, None] * slots + shift[:, s.slot_chart]
-    for landmark in range(s.num_landmarks):
-        group = aligned[:, s.slot_landmark == landmark]
-        torch.testing.assert_close(group, group[:, :1].expand_as(group), rtol=0, atol=1e-5)
+    assert_landmark_consistent(g.landmarks.structure, charts)
 
 
 def test_chart_offset_makes_the_offset_charts_landmark_consistent():
@@ -75,13 +79,7 @@ def test_chart_offset_makes_the_offset_charts_landmark_consistent():
     charts = g(*sample(cfg)).charts + offset
     for image in orbit(charts, "sphere"):
         torch.testing.assert_close(image, charts, rtol=0, atol=1e-6)
-    s = g.landmarks.structure
-    slots = s.gather(charts.double())
-    scale, shift = solve_scale_translation(slots, s, 0, 0.0, torch.ones(3))
-    aligned = scale[:, s.slot_chart, None] * slots + shift[:, s.slot_chart]
-    for landmark in range(s.num_landmarks):
-        group = aligned[:, s.slot_landmark == landmark]
-        torch.testing.assert_close(group, group[:, :1].expand_as(group), rtol=0, atol=1e-5)
+    assert_landmark_consistent(g.landmarks.structure, charts)
     assert "chart_offset" not in g.state_dict()  # rebuilt from the normaliser on loading
     with pytest.raises(ValueError, match="chart_offset must have shape"):
         Generator(cfg, tiny_structure(), None, offset[:2])

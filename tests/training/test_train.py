@@ -276,6 +276,9 @@ def test_normalizers_invert_and_standardise():
     assert log_scale is None and residual.mean.shape == (3, 3, 8, 8)
     torch.testing.assert_close(residual.denormalize(x), charts)
     torch.testing.assert_close(residual.mean, charts.mean(0))  # the mean chart, pixel by pixel
+    torch.testing.assert_close(residual.generator_offset, residual.mean / residual.std[:, None,
+                               None, None])  # fmt: skip
+    assert dataset.generator_offset is None
     torch.testing.assert_close(x.mean(0), torch.zeros(3, 3, 8, 8), atol=1e-5, rtol=0)
     torch.testing.assert_close(x.std(dim=(0, 2, 3, 4), correction=0), torch.ones(3))
     per_mesh = ChartNormalizer.fit(charts, "per-mesh", global_scale=True)

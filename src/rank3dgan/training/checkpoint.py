@@ -81,9 +81,9 @@ def build_networks(
     landmarks = None
     if g_cfg.landmark_start_epoch is not None:
         landmarks = LandmarkStructure.from_chart_structure(structure, g_cfg.chart_size)
-    offset = None
-    if landmarks is not None and normalizer.mean.dim() == 4:  # residual: G makes deviations
-        offset = (normalizer.mean / normalizer.std[:, None, None, None]).cpu()
+    offset = normalizer.generator_offset if landmarks is not None else None
+    if offset is not None:
+        offset = offset.cpu()
     generator = Generator(g_cfg, landmarks, normalizer.std.cpu(), offset).to(device)
     critic = Critic(model_config.critic).to(device)
     encoder = Encoder(model_config.critic, g_cfg.latent_dim).to(device)

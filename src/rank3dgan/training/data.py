@@ -33,7 +33,7 @@ class ChartNormalizer:
     """
 
     mode: str
-    """"dataset" or "per-mesh"."""
+    """"dataset", "residual" or "per-mesh"."""
     mean: Tensor
     """Per chart and channel mean, shape (K, 3) (average of per-mesh means for "per-mesh"), or
     the mean chart, shape (K, 3, n, n), for "residual"."""
@@ -99,7 +99,16 @@ class ChartNormalizer:
     @property
     def mean_planes(self) -> Tensor:
         """The mean as a chart-shaped tensor, (K, 3, 1, 1) or (K, 3, n, n) for "residual"."""
-        return self.mean if self.mean.dim() == 4 else self.mean[:, :, None, None]
+        return self.mean if self.mode == "residual" else self.mean[:, :, None, None]
+
+    @property
+    def generator_offset(self) -> Tensor | None:
+        """What G's charts need added to be a per-chart affine image of the mesh, which the
+        landmark layer assumes: the normalised mean chart (K, 3, n, n) under "residual" (G
+        makes deviations from it), None otherwise."""
+        if self.mode != "residual":
+            return None
+        return self.mean / self.std[:, None, None, None]
 
     def normalize(self, charts: Tensor) -> tuple[Tensor, Tensor | None]:
         """Raw charts (B, K, 3, n, n) in metres -> normalised charts and log-scales (B, K)."""

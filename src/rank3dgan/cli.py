@@ -386,17 +386,27 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         out_dir=args.out,
         n_samples=args.samples,
         device=args.device,
+        calibrated=not args.no_calibration,
     )
     if args.json:
         print(json.dumps(report))
     else:
         rank = (report.get("ranking_accuracy") or {}).get("mean")
+        for name, entry in (report.get("control") or {}).items():
+            if isinstance(entry, dict) and entry.get("effect_measure"):
+                print(
+                    f"{name}: effect {entry['effect_sd']:+.2f} SD of {entry['effect_measure']}"
+                    f" (trusted: {entry['effect_trusted']}); leakage max"
+                    f" {entry['max_leakage']:.2f}, height"
+                    f" {entry['leakage'].get('height', {}).get('leakage', float('nan')):.2f};"
+                    f" sweep nearest-real ratio {entry['sweep_nearest_real_ratio']:.2f}"
+                )
         print(
             f"mean-FID {report['mean_fid_matched']:.3f} (real floor"
             f" {report['mean_fid_real_floor']:.3f}); ranking accuracy {rank};"
             f" MMD {report['mmd_mm']:.1f} mm, COV {report['cov']:.2f}, 1-NNA"
             f" {report['one_nna']:.2f}; nearest real {report['nearest_real']['generated_mm']:.1f}"
-            f" mm (held-out {report['nearest_real']['holdout_pipeline_mm']:.1f})"
+            f" mm (ratio {report['nearest_real']['ratio']:.2f})"
             + (f"; report {report['report']}" if report.get("report") else "")
         )
     return 0
@@ -429,6 +439,11 @@ def _add_evaluation_parsers(sub: argparse._SubParsersAction) -> None:
     ev.add_argument("--samples", type=int, help="generated meshes (default 256)")
     ev.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.add_argument(
+        "--no-calibration",
+        action="store_true",
+        help="ignore the model's slider calibration (sweep G's own r from -1 to 1)",
+    )
     ev.set_defaults(func=_cmd_evaluate)
 
     fcn = sub.add_parser(

@@ -303,3 +303,9 @@ def test_two_gloo_processes_train_together(datasets, tmp_path):
     # Each process drew its own batches (its own RNG stream).
     assert not torch.equal(state["rng"][0]["data"], state["rng"][1]["data"])
     load_checkpoint(run / "checkpoint-last.pt").meshes(torch.zeros(1, 8), 0.0)
+    # Both copies' weights are equal after training (averaged gradients, same seed).
+    records = [json.loads(x) for x in (run / "log.jsonl").read_text().splitlines()]
+    spread = [r for r in records if "ddp/replica_spread/generator" in r]
+    assert len(spread) == 1
+    assert spread[0]["ddp/replica_spread/generator"] == 0.0
+    assert spread[0]["ddp/replica_spread/critic"] == 0.0

@@ -29,21 +29,27 @@ from rank3dgan.evaluation.control import (
     sweep_spearman,
 )
 from rank3dgan.evaluation.distribution import mesh_distances, mmd_cov, nearest_real, one_nna
-from rank3dgan.evaluation.estimators import GEOMETRIC_PROXY, RidgeEstimator, geometric_measures
+from rank3dgan.evaluation.estimators import RidgeEstimator, geometric_measures
 from rank3dgan.evaluation.fcn import ChartFeatureNet, load_fcn, train_fcn
 from rank3dgan.evaluation.frechet import kid, mean_fid
+from rank3dgan.evaluation.measures import MEASURE_OF, mesh_measures, slider_effect
 from rank3dgan.evaluation.ranking import ranking_accuracy
 from rank3dgan.evaluation.registry import EvaluationError
 from rank3dgan.evaluation.report import strip_private
 
 MM = 1000.0
-TARGETS = {  # DESIGN.md §7
-    "ranking_accuracy": 0.97,
-    "control_rho_cpu": 0.9,
-    "control_rho_paper": 0.95,
-    "leakage": 0.3,
-    "dynamic_range": 0.5,
+TARGETS = {  # DESIGN.md §7 (CPU presets)
+    "effect_sd": 1.0,
+    "leakage_body": 0.1,
+    "leakage_face": 0.2,
     "nearest_real_ratio": 1.5,
+    "cov": 0.5,
+    "one_nna": 0.65,
+    "ranking_accuracy": 0.97,
+    "reconstruction_mm_body": 15.0,
+    # secondary rows
+    "control_rho_cpu": 0.9,
+    "leakage_rho": 0.3,
 }
 
 
@@ -81,6 +87,7 @@ def evaluate(
     n_samples: int | None = None,
     device: str | torch.device = "cpu",
     config: EvalConfig = EvalConfig(),
+    calibrated: bool = True,
 ) -> dict[str, Any]:
     """Evaluate a trained model on a dataset.
 
@@ -93,6 +100,8 @@ def evaluate(
         n_samples: generated meshes (overrides ``config.n_samples``).
         device: where the networks run.
         config: sizes and seeds.
+        calibrated: apply the checkpoint's slider calibration (when it has one and its
+            config enables it); False sweeps G's own r from -1 to 1.
 
     Returns:
         One JSON-able dict: mean_fid, kid, ranking_accuracy, control, mmd_mm, cov, one_nna,
@@ -111,7 +120,7 @@ def evaluate(
     if cfg.n_samples < 2:
         raise EvaluationError(f"n_samples must be >= 2, got {cfg.n_samples}")
     model = (
-        load_checkpoint(checkpoint, device)
+        load_checkpoint(checkpoint, device, calibrated=calibrated)
         if isinstance(checkpoint, (str, os.PathLike))
         else checkpoint
     )
@@ -130,6 +139,12 @@ def evaluate(
     real_train = np.asarray(ds.verts[train], np.float32)  # (T, V, 3)
     pipe_holdout = _pipeline(model, real_holdout, cfg.batch)
     pipe_train = _pipeline(model, real_train, cfg.batch)
+    # Generated meshes are compared with real ones that took the same path: G's own vertices
+    # (basis output) with the raw meshes, lifted charts with meshes through the same lift.
+    exact = getattr(model.generator, "config", None) is not None and (
+        getattr(model.generator.config, "output", "charts") == "basis"
+    )
+    ref_holdout, ref_train = (real_holdout, real_train) if exact else (pipe_holdout, pipe_train)
     timings["real_pipeline"] = time.perf_counter() - start
 
     # -- generated set --------------------------------------------------------------------
@@ -151,6 +166,13 @@ def evaluate(
             "train_reference": len(train),
         },
         "config": asdict(cfg),
+        "calibration": None
+        if model.calibration is None
+        else {
+            "low": model.calibration.low.tolist(),
+            "high": model.calibration.high.tolist(),
+            "note": "user r in [-1, 1] maps linearly onto G's r in [low, high]",
+        },
     }
 
     # -- mean-FID / KID on FCN features ---------------------------------------------------
@@ -185,26 +207,20 @@ def evaluate(
     # -- estimators and attribute control -------------------------------------------------
     t = time.perf_counter()
     near_pipe = nearest_real(mesh_distances(pipe_holdout, real_train))
+    near_raw = nearest_real(mesh_distances(real_holdout, real_train))
+    near_ref = near_raw if exact else near_pipe
     names, targets_train, targets_holdout = _known_attributes(ds, train, holdout)
     closed = ds.structure.kind == "sphere"
     up_axis = _up_axis(ds)
-    ridge = RidgeEstimator.fit(pipe_train, targets_train, names) if names else None
-    report["estimator"] = _estimator_report(ridge, pipe_holdout, targets_holdout, names)
-    geo_train = geometric_measures(pipe_train, ds.faces, closed, up_axis)
+    ridge = RidgeEstimator.fit(ref_train, targets_train, names) if names else None
+    report["estimator"] = _estimator_report(ridge, ref_holdout, targets_holdout, names)
+    refs = _References(ds, real_train, closed, up_axis, near_ref["mean_mm"], ridge, targets_train)
     report["geometric_real"] = {
-        k: {"mean": float(v.mean()), "spread_p5_p95": data_spread(v)} for k, v in geo_train.items()
-    }
-    report["control"] = _control(
-        model, ds, cfg, ridge, names, targets_train, geo_train, closed, up_axis, real_train
-    )
-    holdout_near = near_pipe["mean_mm"]
-    for entry in (report["control"] or {}).values():
-        if isinstance(entry, dict):
-            # The ridge extrapolates off the data manifold (DESIGN.md §6): flag its numbers
-            # when the sweep meshes are much further from real ones than held-out meshes are.
-            ratio = entry["sweep_nearest_real_mm"] / max(float(holdout_near), 1e-12)
-            entry["sweep_nearest_real_ratio"] = ratio
-            entry["ridge_trusted"] = bool(ratio <= 2.0)
+        k: {"mean": float(v.mean()), "sd": float(v.std()), "p2": float(np.percentile(v, 2)),
+            "p98": float(np.percentile(v, 98))}
+        for k, v in refs.train_measures.items()
+    }  # fmt: skip
+    report["control"] = _control(model, ds, cfg, ridge, names, refs, near_ref["mean_mm"])
     timings["control"] = time.perf_counter() - t
 
     # -- distribution metrics ------------------------------------------------------------
@@ -217,12 +233,14 @@ def evaluate(
     report.update(one_nna(mesh_distances(gen_m, gen_m), d_gr, mesh_distances(ref_m, ref_m)))
     report["distribution_meshes"] = m
     near_gen = nearest_real(mesh_distances(gen_verts, real_train))
-    near_raw = nearest_real(mesh_distances(real_holdout, real_train))
     report["nearest_real"] = {
         "generated_mm": near_gen["mean_mm"],
         "holdout_pipeline_mm": near_pipe["mean_mm"],
         "holdout_raw_mm": near_raw["mean_mm"],
-        "ratio": near_gen["mean_mm"] / max(near_pipe["mean_mm"], 1e-12),
+        "reference": "raw held-out meshes (G makes vertices)"
+        if exact
+        else ("held-out meshes through the same chart -> mesh pipeline"),
+        "ratio": near_gen["mean_mm"] / max(near_ref["mean_mm"], 1e-12),
         "generated_median_mm": near_gen["median_mm"],
         "holdout_pipeline_median_mm": near_pipe["median_mm"],
     }
@@ -240,19 +258,43 @@ def evaluate(
     )
     timings["reconstruction"] = time.perf_counter() - t
 
-    report["targets"] = _targets(report)
+    report["targets"] = _targets(report, closed)
+    report["secondary"] = _secondary(report)
     timings["total"] = time.perf_counter() - start
     report["seconds"] = timings
     if out_dir is not None:
         from rank3dgan.evaluation.report import write_report  # imports matplotlib lazily
 
-        extras = {"near_gen": near_gen["values"], "near_pipe": near_pipe["values"]}
+        extras = {"near_gen": near_gen["values"], "near_pipe": near_ref["values"]}
         report["report"] = str(write_report(report, out_dir, model, ds, cfg, extras))
     return strip_private(report)
 
 
 # ----------------------------------------------------------------------------------------------
 # Helpers
+
+
+class _References:
+    """Real training meshes and their measures, the yardstick of every control number."""
+
+    def __init__(self, ds, train, closed, up_axis, holdout_near_mm, ridge, ridge_truth):
+        self.train = train  # (T, V, 3) raw real meshes, for nearest-real distances
+        self.closed, self.up_axis = closed, up_axis
+        self.holdout_near_mm = float(holdout_near_mm)
+        s = ds.structure
+        self._landmarks = dict(zip(s.landmark_names, s.landmarks, strict=True))
+        self._faces, self._labels, self._parts = ds.faces, ds.part_labels, ds.part_names
+        self.train_measures = self.measure(train)
+        self.geo_train = geometric_measures(train, ds.faces, closed, up_axis)
+        self.ridge_train = ridge.predict(train) if ridge is not None else None
+        self.ridge_truth = ridge_truth
+
+    def measure(self, verts: np.ndarray) -> dict[str, np.ndarray]:
+        """Independent measures of meshes (N, V, 3) -> name -> (N,)."""
+        return mesh_measures(
+            verts, self._faces, self.closed, self.up_axis, self._labels, self._parts,
+            self._landmarks,
+        )  # fmt: skip
 
 
 def _check_match(model: Any, ds: Any) -> None:
@@ -292,14 +334,12 @@ def _generate(
     model: Any, z: torch.Tensor, r: torch.Tensor, batch: int
 ) -> tuple[torch.Tensor, np.ndarray]:
     """Charts (N, K, 3, n, n) on the CPU and meshes (N, V, 3) of G(z, r)."""
-    from rank3dgan.geometry.torch_ops import lift_charts
-
     charts, verts = [], []
     with torch.no_grad():
         for s in range(0, len(z), batch):
-            c = model.generate(z[s : s + batch], r[s : s + batch])
+            c, v = model.generate_both(z[s : s + batch], r[s : s + batch])
             charts.append(c.cpu())
-            verts.append(lift_charts(model.lift, c).cpu().numpy())
+            verts.append(v.cpu().numpy())
     return torch.cat(charts), np.concatenate(verts).astype(np.float32)
 
 
@@ -404,14 +444,16 @@ def _estimator_report(
     return out
 
 
-def _control(
-    model, ds, cfg, ridge, names, targets_train, geo_train, closed, up_axis, real_train
-) -> dict | None:
-    """Per ranked attribute: sweeps of r at M latents, measured by ridge and geometry."""
+def _control(model, ds, cfg, ridge, names, real, ridge_trusted_ref) -> dict | None:
+    """Per ranked attribute: sweeps of r at M latents, measured independently of the critic.
+
+    Args:
+        real: the reference sets (``_References``).
+        ridge_trusted_ref: held-out real meshes' nearest-real distance (mm) that the sweep's
+            is compared with to trust the ridge.
+    """
     if model.num_attributes == 0:
         return None
-    from rank3dgan.geometry.torch_ops import lift_charts
-
     m, k = cfg.sweep_latents, cfg.sweep_steps
     r_values = np.linspace(-1.0, 1.0, k)
     z = model.sample_latents(m, seed=cfg.seed + 1)
@@ -420,70 +462,136 @@ def _control(
         r = torch.zeros(m, k, model.num_attributes)
         r[:, :, a] = torch.from_numpy(r_values).float()
         zz = z[:, None].expand(m, k, -1).reshape(m * k, -1)
-        verts = []
-        with torch.no_grad():
-            for s in range(0, m * k, cfg.batch):
-                c = model.generate(
-                    zz[s : s + cfg.batch], r.reshape(m * k, -1)[s : s + cfg.batch].to(model.device)
-                )
-                verts.append(lift_charts(model.lift, c).cpu().numpy())
-        sweep = np.concatenate(verts).reshape(m, k, *verts[0].shape[1:])  # (M, K, V, 3)
+        _, verts = _generate(model, zz, r.reshape(m * k, -1).to(model.device), cfg.batch)
+        sweep = verts.reshape(m, k, *verts.shape[1:])  # (M, K, V, 3)
+        flat = sweep.reshape(m * k, -1, 3)
         entry: dict[str, Any] = {}
-        measured: dict[str, np.ndarray] = {}
+        near = mesh_distances(flat, real.train).min(axis=1)
+        entry["sweep_nearest_real_mm"] = float(near.mean())
+        entry["sweep_nearest_real_ratio"] = float(near.mean() / max(real.holdout_near_mm, 1e-12))
+        entry["ridge_trusted"] = bool(entry["sweep_nearest_real_mm"] <= 2.0 * ridge_trusted_ref)
+        # -- independent measures: geometry, and the ridge where it is trusted ---------------
+        measured = {n: v.reshape(m, k) for n, v in real.measure(flat).items()}
+        real_measured = dict(real.train_measures)
+        est = None
         if ridge is not None:
-            est = ridge.predict(sweep.reshape(m * k, -1, 3)).reshape(m, k, -1)  # (M, K, T)
-            if name in names:
-                t_a = names.index(name)
-                entry["estimator"] = "ridge"
-                entry.update(sweep_spearman(r_values, est[:, :, t_a]))
-                entry.update(monotonic_rate(r_values, est[:, :, t_a]))
-                entry.update(dynamic_range(est[:, :, t_a], data_spread(targets_train[:, t_a])))
-                measured[f"ridge {name}"] = est[:, :, t_a]
-            others = {n: est[:, :, t] for t, n in enumerate(names) if n != name}
-            entry["leakage"] = leakage(r_values, others)
-        geo = geometric_measures(sweep.reshape(m * k, -1, 3), ds.faces, closed, up_axis)
-        entry["geometric"] = {}
-        for g_name, values in geo.items():
-            v = values.reshape(m, k)
-            measured[g_name] = v
+            est = ridge.predict(flat).reshape(m, k, -1)  # (M, K, T)
+            for t, n in enumerate(names):
+                measured[f"ridge {n}"] = est[:, :, t]
+                real_measured[f"ridge {n}"] = real.ridge_train[:, t]
+        target = MEASURE_OF.get(name)
+        if target not in measured:
+            target = f"ridge {name}" if f"ridge {name}" in measured else None
+        entry["effect_measure"] = target
+        entry["effect_trusted"] = target is not None and (
+            not target.startswith("ridge") or entry["ridge_trusted"]
+        )
+        if target is not None:
+            related = {target, f"ridge {name}", *RELATED.get(target, ())}
+            others = {n: v for n, v in measured.items() if n not in related}
+            slider = slider_effect(
+                measured[target], others, real_measured[target],
+                {n: real_measured[n] for n in others},
+            )  # fmt: skip
+            entry.update(slider)
+        # -- secondary: Spearman, monotonic rate, dynamic range ------------------------------
+        secondary: dict[str, Any] = {}
+        if est is not None and name in names:
+            t_a = names.index(name)
+            secondary.update(sweep_spearman(r_values, est[:, :, t_a]))
+            secondary.update(monotonic_rate(r_values, est[:, :, t_a]))
+            secondary.update(dynamic_range(est[:, :, t_a], data_spread(real.ridge_truth[:, t_a])))
+            others_rho = {n: est[:, :, t] for t, n in enumerate(names) if n != name}
+            secondary["leakage_rho"] = leakage(r_values, others_rho)
+        secondary["geometric"] = {}
+        for g_name in ("height", "volume", "volume_per_height3"):
+            if g_name not in real.geo_train:
+                continue
+            v = geometric_measures(flat, ds.faces, real.closed, real.up_axis)[g_name].reshape(m, k)
             res = sweep_spearman(r_values, v)
-            entry["geometric"][g_name] = {
+            secondary["geometric"][g_name] = {
                 "rho_mean": res["rho_mean"], "rho_sd": res["rho_sd"],
                 **monotonic_rate(r_values, v),
-                **dynamic_range(v, max(data_spread(geo_train[g_name]), 1e-12)),
+                **dynamic_range(v, max(data_spread(real.geo_train[g_name]), 1e-12)),
             }  # fmt: skip
-        entry["geometric_proxy"] = (
-            GEOMETRIC_PROXY.get(name) if GEOMETRIC_PROXY.get(name) in geo else None
-        )
-        near = mesh_distances(sweep.reshape(m * k, -1, 3), real_train).min(axis=1)
-        entry["sweep_nearest_real_mm"] = float(near.mean())
+        entry["secondary"] = secondary
         entry["_sweep"] = sweep  # for the report's pictures; removed before JSON
-        entry["_measured"] = measured
+        entry["_measured"] = {n: measured[n] for n in _PLOTTED if n in measured} | (
+            {target: measured[target]} if target else {}
+        )
         out[name] = entry
     return out
 
 
-def _targets(report: dict) -> dict:
-    """DESIGN.md §7 targets next to the measured values (met: True/False/None)."""
+RELATED = {"volume": ("mass", "bmi")}
+"""Measures that are functions of a target measure, so not leakage (mass = 980 volume)."""
+_PLOTTED = ("height", "volume", "width", "size")
+
+
+def _targets(report: dict, closed: bool) -> dict:
+    """DESIGN.md §7 targets next to the measured values (met: True/False/None).
+
+    The slider rows come first: effect_sd on an independent (or trusted) measure, the sweep's
+    ends inside the real 2nd-98th percentiles, leakage into height (bodies) or face height,
+    width and depth (faces), and nearest-real ratios of sweeps and random samples.
+    """
 
     def row(value: float | None, target: float, higher: bool) -> dict:
         met = None if value is None else (value >= target if higher else value <= target)
         return {"value": value, "target": target, "higher_is_better": higher, "met": met}
 
     out: dict[str, Any] = {}
-    rank = report.get("ranking_accuracy") or {}
-    out["ranking_accuracy"] = row(rank.get("mean"), TARGETS["ranking_accuracy"], True)
+    leak_limit = TARGETS["leakage_body"] if closed else TARGETS["leakage_face"]
+    leak_measures = ("height",) if closed else ("height", "width", "depth")
     control = report.get("control") or {}
     for name, entry in control.items():
         if not isinstance(entry, dict):
             continue
-        out[f"control_rho[{name}]"] = row(entry.get("rho_mean"), TARGETS["control_rho_cpu"], True)
-        lk = entry.get("leakage", {}).get("max")
-        out[f"leakage[{name}]"] = row(lk, TARGETS["leakage"], False)
-        out[f"dynamic_range[{name}]"] = row(
-            entry.get("dynamic_range"), TARGETS["dynamic_range"], True
+        effect = entry.get("effect_sd") if entry.get("effect_trusted") else None
+        out[f"effect_sd[{name}: {entry.get('effect_measure')}]"] = row(
+            effect, TARGETS["effect_sd"], True
         )
-    out["nearest_real_ratio"] = row(
+        ends = entry.get("ends")
+        if ends is not None:
+            out[f"ends_inside_p2_p98[{name}]"] = {
+                "value": ends["inside"], "target": True, "higher_is_better": True,
+                "met": bool(ends["inside"]),
+            }  # fmt: skip
+        for m in leak_measures:
+            lk = entry.get("leakage", {}).get(m)
+            out[f"leakage[{name} -> {m}]"] = row(lk and lk["leakage"], leak_limit, False)
+        out[f"nearest_real_ratio[sweep {name}]"] = row(
+            entry.get("sweep_nearest_real_ratio"), TARGETS["nearest_real_ratio"], False
+        )
+    out["nearest_real_ratio[random]"] = row(
         report["nearest_real"]["ratio"], TARGETS["nearest_real_ratio"], False
     )
+    out["cov"] = row(report.get("cov"), TARGETS["cov"], True)
+    out["one_nna"] = row(report.get("one_nna"), TARGETS["one_nna"], False)
+    rank = report.get("ranking_accuracy") or {}
+    out["ranking_accuracy"] = row(rank.get("mean"), TARGETS["ranking_accuracy"], True)
+    if closed:
+        out["reconstruction_mm"] = row(
+            report.get("reconstruction_mm"), TARGETS["reconstruction_mm_body"], False
+        )
+    return out
+
+
+def _secondary(report: dict) -> dict:
+    """The old control rows (Spearman, dynamic range, |mean rho| leakage): secondary only,
+    since a Spearman over a sweep is 1.0 for any monotone drift however small."""
+
+    def row(value: float | None, target: float, higher: bool) -> dict:
+        met = None if value is None else (value >= target if higher else value <= target)
+        return {"value": value, "target": target, "higher_is_better": higher, "met": met}
+
+    out: dict[str, Any] = {}
+    for name, entry in (report.get("control") or {}).items():
+        if not isinstance(entry, dict):
+            continue
+        sec = entry.get("secondary", {})
+        out[f"control_rho[{name}]"] = row(sec.get("rho_mean"), TARGETS["control_rho_cpu"], True)
+        lk = sec.get("leakage_rho", {}).get("max")
+        out[f"leakage_rho[{name}]"] = row(lk, TARGETS["leakage_rho"], False)
+        out[f"dynamic_range[{name}]"] = row(sec.get("dynamic_range"), 0.5, True)
     return out

@@ -77,7 +77,7 @@ def _plots(report: dict, out: Path, model: Any, ds: Any) -> dict[str, str]:
         fig, ax = plt.subplots(figsize=(4.5, 2.8))
         top = np.percentile(np.r_[near["near_gen"], near["near_pipe"]], 99)
         bins = np.linspace(0, top, 30)
-        ax.hist(near["near_pipe"], bins, alpha=0.6, label="held-out real (pipeline)")
+        ax.hist(near["near_pipe"], bins, alpha=0.6, label="held-out real")
         ax.hist(near["near_gen"], bins, alpha=0.6, label="generated")
         ax.set_xlabel("distance to nearest training mesh (mm)")
         ax.legend(fontsize=8)
@@ -145,6 +145,14 @@ def write_report(report: dict, out_dir: str | os.PathLike, model: Any, ds: Any, 
         lines.append(
             f"| {key} | {_fmt(row['value'])} | {op} {row['target']} | {_fmt(row['met'])} |"
         )
+    if clean.get("secondary"):
+        lines += ["", "Secondary rows (not evidence of control on their own):", "",
+                  "| metric | value | target | met |", "|---|---|---|---|"]  # fmt: skip
+        for key, row in clean["secondary"].items():
+            op = "≥" if row["higher_is_better"] else "≤"
+            lines.append(
+                f"| {key} | {_fmt(row['value'])} | {op} {row['target']} | {_fmt(row['met'])} |"
+            )
     kid_g, kid_f = clean["kid"], clean["kid_real_floor"]
     lines += [
         "",
@@ -192,44 +200,76 @@ def write_report(report: dict, out_dir: str | os.PathLike, model: Any, ds: Any, 
             lines += [f"![ranking by gap]({pictures['ranking']})", ""]
     control = clean.get("control")
     if control:
+        cal = clean.get("calibration")
         lines += [
             "## Attribute control",
             "",
             f"{control['latents']} latents, r from -1 to 1 in {control['steps']} steps "
-            "(other r = 0). "
-            "Ridge = estimator fitted on real training meshes through the pipeline.",
+            "(other r = 0)"
+            + (
+                f"; slider calibration on (user r ±1 -> G's r {cal['low']} … {cal['high']})"
+                if cal
+                else "; no slider calibration"
+            )
+            + ". Effect = mean over latents of the measure's change from r = -1 to +1 in real "
+            "SDs; leakage into j = (E|Δj|/σj) ÷ (E|Δtarget|/σtarget); excess = what moves "
+            "beyond the real data's own slope of j on the target.",
             "",
-            "| attribute | measure | rho mean ± sd | monotonic steps | dynamic range |",
-            "|---|---|---|---|---|",
         ]
         for name, entry in control.items():
             if not isinstance(entry, dict):
                 continue
-            if "rho_mean" in entry:
-                lines.append(
-                    f"| {name} | ridge | {_fmt(entry['rho_mean'])} ± {_fmt(entry['rho_sd'])} | "
-                    f"{_fmt(entry['monotonic_rate'])} | {_fmt(entry['dynamic_range'])} |"
-                )
-            for g_name, g in entry.get("geometric", {}).items():
-                lines.append(
-                    f"| {name} | {g_name} | {_fmt(g['rho_mean'])} ± {_fmt(g['rho_sd'])} | "
-                    f"{_fmt(g['monotonic_rate'])} | {_fmt(g['dynamic_range'])} |"
-                )
-            lk = entry.get("leakage", {})
-            leaks = ", ".join(f"{k} {_fmt(v['leakage'])}" for k, v in lk.items() if k != "max")
             near = _fmt(entry["sweep_nearest_real_mm"])
-            lines += [
-                "",
-                f"Leakage of {name} (|mean rho|): {leaks or '—'}; sweep meshes are {near} mm "
-                "from the nearest training mesh.",
-                "",
-            ]
+            ratio = _fmt(entry["sweep_nearest_real_ratio"])
+            if entry.get("effect_measure"):
+                ends = entry["ends"]
+                lines += [
+                    f"**{name}**: effect {_fmt(entry['effect_sd'])} SD of "
+                    f"`{entry['effect_measure']}` (trusted: {entry['effect_trusted']}); ends "
+                    f"{_fmt(ends['low_end_median'])} … {_fmt(ends['high_end_median'])} against "
+                    f"the real 2nd–98th percentiles {_fmt(ends['real_p2'])} … "
+                    f"{_fmt(ends['real_p98'])} ({_fmt(ends['low_end_below_p2'])} of the low ends "
+                    f"below, {_fmt(ends['high_end_above_p98'])} of the high ends above); sweep "
+                    f"meshes {near} mm from the nearest training mesh ({ratio}× held-out).",
+                    "",
+                    "| measure | Δ (SD) | leakage | real slope | excess |",
+                    "|---|---|---|---|---|",
+                ]
+                leaks = sorted(entry["leakage"].items(), key=lambda kv: -kv[1]["leakage"])
+                lines += [
+                    f"| {k} | {_fmt(v['effect_sd'])} | {_fmt(v['leakage'])} | "
+                    f"{_fmt(v['real_slope'])} | {_fmt(v['leakage_excess'])} |"
+                    for k, v in leaks
+                ]
+                lines.append("")
+            else:
+                lines += [f"**{name}**: no independent measure; sweep meshes {near} mm.", ""]
             if not entry.get("ridge_trusted", True):
                 lines += [
-                    f"**Ridge numbers for {name} are not trustworthy**: the sweep meshes are "
-                    f"{_fmt(entry['sweep_nearest_real_ratio'])}× further from the nearest "
-                    "training mesh than held-out real meshes are, and a linear estimator "
-                    "extrapolates wildly off the data; read the geometric measures.",
+                    f"Ridge numbers for {name} are not trustworthy: the sweep meshes are "
+                    f"{ratio}× further from the nearest training mesh than held-out real "
+                    "meshes are, and a linear estimator extrapolates off the data.",
+                    "",
+                ]
+            sec = entry.get("secondary", {})
+            rows = []
+            if "rho_mean" in sec:
+                rows.append(
+                    f"| ridge | {_fmt(sec['rho_mean'])} ± {_fmt(sec['rho_sd'])} | "
+                    f"{_fmt(sec['monotonic_rate'])} | {_fmt(sec['dynamic_range'])} |"
+                )
+            rows += [
+                f"| {g_name} | {_fmt(g['rho_mean'])} ± {_fmt(g['rho_sd'])} | "
+                f"{_fmt(g['monotonic_rate'])} | {_fmt(g['dynamic_range'])} |"
+                for g_name, g in sec.get("geometric", {}).items()
+            ]
+            if rows:
+                lines += [
+                    f"Secondary (blind to size: a Spearman is 1.0 for any monotone drift), {name}:",
+                    "",
+                    "| measure | rho mean ± sd | monotonic steps | dynamic range |",
+                    "|---|---|---|---|",
+                    *rows,
                     "",
                 ]
             for key in (f"control_{name}", f"sweep_{name}"):

@@ -41,8 +41,21 @@ class GeneratorConfig:
     """End with the zero-mean layer (reference). Off when real charts keep their per-mesh
     offsets, as under dataset-level normalisation (DESIGN.md §4)."""
 
+    output: str = "charts"
+    """What G makes: "charts" (the reference's convolutional chart generator) or "basis"
+    (an MLP emits ``basis_size`` coefficients of the training set's PCA basis; the charts
+    are W (mean + B c), normalised; see :mod:`rank3dgan.models.basis`)."""
+    basis_size: int = 64
+    """K, basis directions (``output == "basis"``)."""
+    mlp_widths: tuple[int, ...] = (256, 256)
+    """Hidden widths of the basis generator's MLP (``output == "basis"``)."""
+
     def __post_init__(self) -> None:
         _check_sizes(self.chart_size, self.widths, "generator")
+        if self.output not in ("charts", "basis"):
+            raise ValueError(f"output must be 'charts' or 'basis', got {self.output!r}")
+        if self.output == "basis" and self.basis_size < 1:
+            raise ValueError(f"basis_size must be >= 1, got {self.basis_size}")
         if self.chart_kind not in ("sphere", "disk"):
             raise ValueError(f"chart_kind must be 'sphere' or 'disk', got {self.chart_kind!r}")
         if self.projection not in ("max", "mean"):

@@ -30,6 +30,9 @@ class GeneratorOutput(NamedTuple):
     """Generated charts, shape (B, K, 3, n, n): invariant, landmark-consistent, zero-mean."""
     log_scale: Tensor | None
     """Per-chart log-scale, shape (B, K), when the config has ``global_scale``; else None."""
+    verts: Tensor | None = None
+    """The mesh itself, shape (B, V, 3) in metres, when G makes one (basis output); else None
+    (the mesh comes from the charts through the lift)."""
 
 
 def _conv_relu(in_channels: int, out_channels: int) -> list[nn.Module]:

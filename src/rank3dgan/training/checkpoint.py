@@ -27,7 +27,9 @@ from rank3dgan.charts.multichart import build_chart_operators
 from rank3dgan.charts.structure import ChartStructure
 from rank3dgan.geometry.torch_ops import lift_charts, sample_charts, to_torch_sparse
 from rank3dgan.models import Critic, Encoder, Generator, LandmarkStructure
+from rank3dgan.models.basis import BasisGenerator, LinearBasis
 from rank3dgan.models.config import ModelConfig
+from rank3dgan.training.calibration import SliderCalibration
 from rank3dgan.training.config import (
     TrainConfig,
     TrainingError,
@@ -75,9 +77,24 @@ def build_networks(
     structure: ChartStructure,
     normalizer: ChartNormalizer,
     device: torch.device | str,
-) -> tuple[Generator, Critic, Encoder]:
-    """G, D and E of a run, on ``device`` (G's landmark layer gets the chart structure)."""
+    basis: LinearBasis | None = None,
+    sampling: Tensor | None = None,
+) -> tuple[Generator | BasisGenerator, Critic, Encoder]:
+    """G, D and E of a run, on ``device`` (G's landmark layer gets the chart structure).
+
+    Args:
+        basis: the training set's basis, needed when G's output is "basis".
+        sampling: W, sparse (K n^2, V), needed when G's output is "basis".
+    """
     g_cfg = model_config.generator
+    critic = Critic(model_config.critic).to(device)
+    encoder = Encoder(model_config.critic, g_cfg.latent_dim).to(device)
+    if g_cfg.output == "basis":
+        if basis is None or sampling is None:
+            raise TrainingError("a basis generator needs the training set's basis and W")
+        norm = normalizer.to(sampling.device)
+        generator = BasisGenerator(g_cfg, basis, sampling, lambda c: norm.normalize(c)[0])
+        return generator.to(device), critic, encoder
     landmarks = None
     if g_cfg.landmark_start_epoch is not None:
         landmarks = LandmarkStructure.from_chart_structure(structure, g_cfg.chart_size)
@@ -85,8 +102,6 @@ def build_networks(
     if offset is not None:
         offset = offset.cpu()
     generator = Generator(g_cfg, landmarks, normalizer.std.cpu(), offset).to(device)
-    critic = Critic(model_config.critic).to(device)
-    encoder = Encoder(model_config.critic, g_cfg.latent_dim).to(device)
     return generator, critic, encoder
 
 
@@ -128,6 +143,9 @@ class TrainedModel:
     """W, sparse (K n^2, V)."""
     lift: Tensor
     """L with cone smoothing (for generated charts), sparse (V, K n^2)."""
+    calibration: SliderCalibration | None = None
+    """The slider map from the user's r to G's (applied when ``config.calibrate``; None: r
+    goes to G as it is)."""
 
     @property
     def latent_dim(self) -> int:
@@ -143,10 +161,25 @@ class TrainedModel:
         return torch.randn(count, self.latent_dim, generator=g).to(self.device)
 
     def _r(self, z: Tensor, r: Tensor | float | None) -> Tensor:
+        """The user's r (any broadcastable form) -> G's r, (B, A)."""
         if r is None:
             r = 0.0
         r = torch.as_tensor(r, dtype=z.dtype, device=self.device)
-        return r.expand(z.shape[0], self.num_attributes) if r.dim() < 2 else r
+        r = r.expand(z.shape[0], self.num_attributes) if r.dim() < 2 else r
+        return r if self.calibration is None else self.calibration.to_model(r)
+
+    @torch.no_grad()
+    def generate_both(self, z: Tensor, r: Tensor | float | None = None) -> tuple[Tensor, Tensor]:
+        """Charts (B, K, 3, n, n) and meshes (B, V, 3) of G(z, r), both in metres.
+
+        The meshes are G's own vertices when it makes them (basis output); otherwise the
+        charts through the cone-smoothed lift.
+        """
+        z = z.to(self.device)
+        out = self.generator(z, self._r(z, r))
+        charts = self.normalizer.denormalize(out.charts, out.log_scale)
+        verts = out.verts if out.verts is not None else lift_charts(self.lift, charts)
+        return charts, verts
 
     @torch.no_grad()
     def generate(self, z: Tensor, r: Tensor | float | None = None) -> Tensor:
@@ -156,14 +189,12 @@ class TrainedModel:
             z: (B, latent_dim).
             r: (B, A), or one number for every sample and attribute (None: 0).
         """
-        z = z.to(self.device)
-        out = self.generator(z, self._r(z, r))
-        return self.normalizer.denormalize(out.charts, out.log_scale)
+        return self.generate_both(z, r)[0]
 
     @torch.no_grad()
     def meshes(self, z: Tensor, r: Tensor | float | None = None) -> Tensor:
-        """Vertices of G(z, r) through the cone-smoothed lift, shape (B, V, 3), metres."""
-        return lift_charts(self.lift, self.generate(z, r))
+        """Vertices of G(z, r), shape (B, V, 3), metres (see :meth:`generate_both`)."""
+        return self.generate_both(z, r)[1]
 
     @torch.no_grad()
     def charts(self, verts: Tensor) -> tuple[Tensor, Tensor | None]:
@@ -176,8 +207,9 @@ class TrainedModel:
     @torch.no_grad()
     def encode(self, verts: Tensor) -> tuple[Tensor, Tensor]:
         """E of meshes in correspondence with the template: (B, V, 3) -> z (B, latent_dim),
-        r (B, A) (not clipped)."""
-        return self.encoder(*self.charts(verts))
+        r (B, A) on the user's scale (not clipped)."""
+        z, r = self.encoder(*self.charts(verts))
+        return z, (r if self.calibration is None else self.calibration.to_user(r))
 
     @torch.no_grad()
     def rank(self, verts: Tensor) -> Tensor:
@@ -190,8 +222,12 @@ class TrainedModel:
         return self.meshes(*self.encode(verts))
 
 
-def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu") -> TrainedModel:
+def load_checkpoint(
+    path: str | os.PathLike, device: str | torch.device = "cpu", calibrated: bool = True
+) -> TrainedModel:
     """Load ``RUN/checkpoint-last.pt`` (or any checkpoint) into a :class:`TrainedModel`.
+
+    ``calibrated=False`` ignores a stored slider calibration (r goes to G as it is).
 
     Rebuilds W and L from the stored template (about 1 s for the lite body, 3 s for the
     12k-vertex body).
@@ -205,17 +241,24 @@ def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu")
     model_config = model_config_from_dict(state["model_config"])
     structure = ChartStructure.from_json(state["structure"])
     normalizer = ChartNormalizer.from_state(state["normalizer"])
-    generator, critic, encoder = build_networks(model_config, structure, normalizer, device)
+    template = state["template_verts"].numpy()
+    faces = state["faces"].numpy()
+    n = int(state["chart_size"])
+    ops = build_chart_operators(template, faces, structure, n)
+    sampling = to_torch_sparse(ops.sampling, device)
+    basis = LinearBasis.from_state(state["basis"]) if state.get("basis") is not None else None
+    generator, critic, encoder = build_networks(
+        model_config, structure, normalizer, device, basis, sampling
+    )
     generator.load_state_dict(state["generator_ema"])
     critic.load_state_dict(state["critic"])
     encoder.load_state_dict(state["encoder"])
     generator.set_epoch(int(state["epoch"]))
     for net in (generator, critic, encoder):
         net.eval().requires_grad_(False)
-    template = state["template_verts"].numpy()
-    faces = state["faces"].numpy()
-    n = int(state["chart_size"])
-    ops = build_chart_operators(template, faces, structure, n)
+    calibration = None
+    if calibrated and config.calibrate and state.get("calibration") is not None:
+        calibration = SliderCalibration.from_state(state["calibration"])
     return TrainedModel(
         generator=generator,
         encoder=encoder,
@@ -230,8 +273,9 @@ def load_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu")
         model_config=model_config,
         step=int(state["step"]),
         device=device,
-        sampling=to_torch_sparse(ops.sampling, device),
+        sampling=sampling,
         lift=to_torch_sparse(ops.lift_generated, device),
+        calibration=calibration,
     )
 
 
@@ -250,6 +294,8 @@ SHIPPED_KEYS = (
     "chart_size",
     "attribute_names",
 )
+OPTIONAL_KEYS = ("basis", "calibration", "calibration_record")
+"""Keys a shipped model keeps when the checkpoint has them (newer runs)."""
 
 
 def export_model(
@@ -278,6 +324,7 @@ def export_model(
     if missing:
         raise TrainingError(f"{path}: checkpoint lacks {missing}; is it from `rank3dgan train`?")
     slim = {k: state[k] for k in SHIPPED_KEYS}
+    slim.update({k: state[k] for k in OPTIONAL_KEYS if state.get(k) is not None})
     if half:
         for key in ("generator_ema", "critic", "encoder"):
             slim[key] = {

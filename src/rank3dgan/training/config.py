@@ -40,6 +40,21 @@ class TrainConfig:
     """D (and E) channels at n x n, ..., 4x4."""
     latent_dim: int = 128
     """Dimension of z ~ N(0, I)."""
+    generator_output: str = "charts"
+    """What G makes: "charts" (the reference's convolutional generator) or "basis:K" (an MLP
+    emits K coefficients of a PCA basis of the training meshes, stored in the checkpoint;
+    charts = normalise(W (mean + B c)), so the critic, the FCN and mean-FID still see charts,
+    and the mesh comes out exactly, without the lift)."""
+    mlp_widths: tuple[int, ...] = (256, 256)
+    """Hidden widths of the basis generator's MLP (generator_output basis:K)."""
+    calibrate: bool = False
+    """Map the user's r in [-1, 1] onto the range of r where the mean rank score of G(z, r)
+    lies between the real training meshes' 2nd and 98th percentile scores (fitted after the
+    GAN phase, stored in the checkpoint, applied by generate, edit, evaluate and the viewer),
+    so that the slider spans the data's range and no further."""
+    snapshot_every: int = 0
+    """Also keep a copy of the checkpoint every this many GAN steps, as
+    ``checkpoint-step-NNNNNNN.pt`` (0: never), to evaluate along the way."""
     base_convs: int = 1
     """G: 3x3 convolutions at 4x4 after the linear layer."""
     convs_per_block: int = 2
@@ -131,6 +146,13 @@ class TrainConfig:
                 "global_scale needs normalization='per-mesh' (dataset and residual keep the "
                 "scale in the charts); set normalization=per-mesh or global_scale=false"
             )
+        if self.basis_size is not None and self.normalization == "per-mesh":
+            raise TrainingError(
+                "generator_output basis:K needs an affine chart normalisation; set "
+                "normalization=residual (or dataset)"
+            )
+        if self.snapshot_every < 0:
+            raise TrainingError(f"snapshot_every must be >= 0, got {self.snapshot_every}")
         if not self.residual_std > 0:
             raise TrainingError(f"residual_std must be > 0, got {self.residual_std}")
         for name in ("batch_size", "n_critic", "sample_count", "sweep_points"):
@@ -144,6 +166,23 @@ class TrainConfig:
                 raise TrainingError(f"{name} must be >= 0, got {value}")
         if not 0.0 <= self.ema_decay < 1.0:
             raise TrainingError(f"ema_decay must be in [0, 1), got {self.ema_decay}")
+
+    @property
+    def basis_size(self) -> int | None:
+        """K of ``generator_output == "basis:K"``; None for the chart generator.
+
+        Raises:
+            TrainingError: a generator_output that is neither "charts" nor "basis:K".
+        """
+        kind, _, size = self.generator_output.partition(":")
+        if kind == "charts" and not size:
+            return None
+        if kind == "basis" and size.isdigit() and int(size) >= 1:
+            return int(size)
+        raise TrainingError(
+            f"generator_output must be 'charts' or 'basis:K' with K >= 1 (e.g. basis:64), got "
+            f"{self.generator_output!r}"
+        )
 
     @property
     def ranked(self) -> bool:
@@ -174,6 +213,9 @@ class TrainConfig:
                 chart_kind=chart_kind,
                 global_scale=self.global_scale,
                 zero_mean=self.normalization == "per-mesh",
+                output="charts" if self.basis_size is None else "basis",
+                basis_size=self.basis_size or 64,
+                mlp_widths=tuple(self.mlp_widths),
             )
         except (ValueError, TypeError) as exc:
             raise TrainingError(f"model configuration: {exc}") from None

@@ -88,6 +88,19 @@ def gather_objects(obj: Any, process: Process) -> list[Any]:
     return out
 
 
+def replica_spread(module: nn.Module, process: Process) -> float:
+    """Largest difference of any parameter between processes (0.0 when they are in sync, as
+    averaged gradients and equal seeds should keep them; always 0.0 for one process)."""
+    if process.world_size == 1:
+        return 0.0
+    with torch.no_grad():
+        flat = torch.cat([p.detach().reshape(-1).float() for p in module.parameters()])
+        high, low = flat.clone(), flat.clone()
+        dist.all_reduce(high, op=dist.ReduceOp.MAX)
+        dist.all_reduce(low, op=dist.ReduceOp.MIN)
+        return float((high - low).max())
+
+
 def barrier(process: Process) -> None:
     if process.world_size > 1:
         dist.barrier()

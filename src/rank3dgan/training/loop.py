@@ -24,7 +24,9 @@ from torch.nn import functional as F
 
 from rank3dgan.atomic import atomic_path
 from rank3dgan.data.dataset import load_dataset
+from rank3dgan.models.basis import LinearBasis
 from rank3dgan.training import distributed
+from rank3dgan.training.calibration import SliderCalibration, fit_calibration
 from rank3dgan.training.checkpoint import LAST, build_networks, read_checkpoint, save_checkpoint
 from rank3dgan.training.config import (
     TrainConfig,
@@ -218,13 +220,26 @@ def train(
             data.raw_train(), config.normalization, config.global_scale, target_std=target
         )
     norm = normalizer.to(dev)
+    basis = None
+    if config.basis_size is not None:
+        if state is not None and state.get("basis") is not None:
+            basis = LinearBasis.from_state(state["basis"])
+        else:
+            try:
+                basis = LinearBasis.fit(data.verts[data.train_meshes], config.basis_size)
+            except ValueError as exc:
+                raise TrainingError(f"{dataset.path}: {exc}") from None
+    calibration = calibration_record = None
+    if state is not None and state.get("calibration") is not None:
+        calibration = SliderCalibration.from_state(state["calibration"])
+        calibration_record = state.get("calibration_record")
 
     # -- 3. models, optimizers, RNG -----------------------------------------------------------
     torch.manual_seed(config.seed)  # same initial weights in every process
     from rank3dgan.training.config import model_config_from_dict
 
     model_cfg = model_config_from_dict(resolved["model_config"])
-    G, D, E = build_networks(model_cfg, dataset.structure, normalizer, dev)
+    G, D, E = build_networks(model_cfg, dataset.structure, normalizer, dev, basis, data.sampling)
     G_ema = copy.deepcopy(G).eval().requires_grad_(False)
     opt_g = torch.optim.Adam(G.parameters(), lr=config.lr_generator, betas=config.betas)
     opt_d = torch.optim.Adam(D.parameters(), lr=config.lr_critic, betas=config.betas)
@@ -261,7 +276,7 @@ def train(
     def critic_inputs(out) -> tuple[torch.Tensor, ...]:
         return (out.charts,) if out.log_scale is None else (out.charts, out.log_scale)
 
-    def checkpoint() -> None:
+    def checkpoint(path: Path = ckpt_path) -> None:
         rngs = distributed.gather_objects(_get_rng(gen, gen_enc, dev), proc)
         if not proc.main:
             return
@@ -287,8 +302,11 @@ def train(
                 "chart_size": n,
                 "attribute_names": list(attributes),
                 "normalizer": normalizer.state(),
+                "basis": basis.state() if basis is not None else None,
+                "calibration": calibration.state() if calibration is not None else None,
+                "calibration_record": calibration_record,
             },
-            ckpt_path,
+            path,
         )
 
     fixed_z = torch.randn(
@@ -318,11 +336,7 @@ def train(
         r = torch.zeros(len(z), num_attr, device=dev)
         if num_attr:
             r[:, 0] = r_sweep.to(dev).repeat(config.sample_count)
-        g_out = G_ema(z, r)
-        raw = norm.denormalize(g_out.charts, g_out.log_scale)
-        from rank3dgan.geometry.torch_ops import lift_charts
-
-        meshes = lift_charts(data.lift, raw).reshape(
+        meshes = generated_meshes(G_ema(z, r), norm, data.lift).reshape(
             config.sample_count, config.sweep_points, -1, 3
         )  # fmt: skip  (Z, S, V, 3)
         if num_attr:
@@ -435,6 +449,22 @@ def train(
         )
         if step % config.checkpoint_every == 0 and step < total:
             checkpoint()
+        if config.snapshot_every and step % config.snapshot_every == 0:
+            checkpoint(run_dir / f"checkpoint-step-{step:07d}.pt")
+    if world > 1:  # replicas must agree; a non-zero spread means the gradient sync broke
+        spread = {f"ddp/replica_spread/{name}": distributed.replica_spread(net, proc)
+                  for name, net in (("generator", G), ("critic", D))}  # fmt: skip
+        log.record(step, spread)
+    if num_attr and calibration is None and proc.main:
+        t0 = time.perf_counter()
+        calibration, calibration_record = calibrate(
+            lambda z, r: D(*critic_inputs(G_ema(z, r))).rank, D, data, norm, model_cfg, config
+        )
+        values = {"calibration/seconds": time.perf_counter() - t0}
+        for q, a in enumerate(attributes):
+            values[f"calibration/low/{a}"] = float(calibration.low[q])
+            values[f"calibration/high/{a}"] = float(calibration.high[q])
+        log.record(step, values)
     log.close()
     checkpoint()
 
@@ -471,6 +501,30 @@ def train(
     distributed.barrier(proc)
     distributed.teardown(proc)
     return ckpt_path
+
+
+def generated_meshes(out, norm: ChartNormalizer, lift: torch.Tensor) -> torch.Tensor:
+    """Meshes (B, V, 3) of a GeneratorOutput: its own vertices when G makes them (basis
+    output), else its charts denormalised and lifted by the cone-smoothed L."""
+    from rank3dgan.geometry.torch_ops import lift_charts
+
+    if out.verts is not None:
+        return out.verts
+    return lift_charts(lift, norm.denormalize(out.charts, out.log_scale))
+
+
+@torch.no_grad()
+def calibrate(score, D, data: ChartData, norm: ChartNormalizer, model_cfg, config: TrainConfig):
+    """The slider calibration of G from its rank-score curve ``score(z, r)`` and D's scores of
+    the training meshes (see :mod:`rank3dgan.training.calibration`)."""
+    idx = data.train_meshes
+    real = torch.cat(
+        [
+            D(*(x for x in norm.normalize(data.raw(idx[a : a + 256])) if x is not None)).rank
+            for a in range(0, len(idx), 256)
+        ]
+    )  # fmt: skip  (N, A)
+    return fit_calibration(score, real, model_cfg.generator.latent_dim, seed=config.seed)
 
 
 def _samples_dir(run_dir: Path) -> Path:

@@ -1,0 +1,165 @@
+"""Independent measures of meshes and the slider effect and leakage built on them (control
+issue; DESIGN.md §7).
+
+An *effect* is the change of an attribute's measure from r = -1 to r = +1, averaged over
+latents, in standard deviations of real meshes. *Leakage* into another measure j is
+(E_z |Delta a_j| / sigma_j) / (E_z |Delta a_t| / sigma_t): how much j moves, in its own real
+spread, per unit of the target's movement. Unlike a Spearman over a sweep, both see size.
+
+Measures are template-free where they can be (extents, volume, part sizes) and never use the
+model's own critic.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rank3dgan.evaluation.estimators import mesh_volume
+from rank3dgan.evaluation.registry import EvaluationError, register_metric
+
+BODY_DENSITY = 980.0
+"""kg / m^3, for mass = density x volume (anny's Anthropometry uses the same figure)."""
+
+MEASURE_OF = {"weight": "volume", "height": "height", "raised_arms": "arm_angle"}
+"""The independent measure that should follow an attribute, where a geometric one exists;
+other attributes use the ridge estimator (``ridge <name>``) when it is trusted."""
+
+
+def mesh_measures(
+    verts: np.ndarray,
+    faces: np.ndarray,
+    closed: bool,
+    up_axis: int = 2,
+    part_labels: np.ndarray | None = None,
+    part_names: tuple[str, ...] = (),
+    landmarks: dict[str, int] | None = None,
+) -> dict[str, np.ndarray]:
+    """Geometric measures of meshes in metres (volume in litres, angles in degrees).
+
+    Args:
+        verts: (N, V, 3).
+        faces: (F, 3).
+        closed: whether the surface is closed (volume, mass and BMI only then).
+        up_axis: the up axis; "width" is the next axis, "depth" the one after.
+        part_labels: (V,) part label per vertex, for "part_size <name>" (RMS radius of the
+            part's vertices about their centroid).
+        part_names: names of the labels.
+        landmarks: landmark name -> vertex id; with hand tips, shoulders, wrists and the neck,
+            adds "arm_angle" (the raised-arms attribute) and "arm_length" (shoulder-wrist).
+
+    Returns:
+        name -> (N,) values: height, width, depth, size (RMS radius of all vertices), and the
+        optional ones above.
+    """
+    v = np.asarray(verts, dtype=np.float64)
+    if v.ndim != 3 or v.shape[-1] != 3:
+        raise EvaluationError(f"mesh measures need verts (N, V, 3), got {v.shape}")
+    ext = v.max(axis=1) - v.min(axis=1)  # (N, 3)
+    out = {
+        "height": ext[:, up_axis],
+        "width": ext[:, (up_axis + 1) % 3],
+        "depth": ext[:, (up_axis + 2) % 3],
+        "size": _rms_radius(v),
+    }
+    if closed:
+        vol = mesh_volume(v, faces)  # m^3
+        out["volume"] = vol * 1000.0
+        out["mass"] = vol * BODY_DENSITY
+        out["bmi"] = out["mass"] / np.maximum(out["height"], 1e-9) ** 2
+    if part_labels is not None:
+        labels = np.asarray(part_labels)
+        for q, name in enumerate(part_names):
+            idx = np.flatnonzero(labels == q)
+            if len(idx) >= 3:
+                out[f"part_size {name}"] = _rms_radius(v[:, idx])
+    lm = landmarks or {}
+    if all(k in lm for k in ("hand_tip.L", "hand_tip.R", "neck_back")):
+        from rank3dgan.data.anny_body import raised_arms_angle
+
+        tips = (lm["hand_tip.L"], lm["hand_tip.R"])
+        out["arm_angle"] = raised_arms_angle(v, tips, lm["neck_back"])
+    if all(k in lm for k in ("shoulder.L", "shoulder.R", "wrist.L", "wrist.R")):
+        left = np.linalg.norm(v[:, lm["shoulder.L"]] - v[:, lm["wrist.L"]], axis=-1)
+        right = np.linalg.norm(v[:, lm["shoulder.R"]] - v[:, lm["wrist.R"]], axis=-1)
+        out["arm_length"] = (left + right) / 2
+    return out
+
+
+def _rms_radius(v: np.ndarray) -> np.ndarray:
+    """(N, V, 3) -> (N,) RMS distance of the vertices from their centroid."""
+    c = v - v.mean(axis=1, keepdims=True)
+    return np.sqrt((c**2).sum(-1).mean(-1))
+
+
+@register_metric
+def slider_effect(
+    target: np.ndarray,
+    others: dict[str, np.ndarray],
+    real_target: np.ndarray,
+    real_others: dict[str, np.ndarray],
+) -> dict:
+    """Effect of a slider on its measure and leakage into the others, in real SDs.
+
+    Args:
+        target: the attribute's measure along sweeps, (M, K); column 0 is r = -1, K - 1 is +1.
+        others: other measures along the same sweeps, name -> (M, K).
+        real_target: the same measure on real meshes, (N,).
+        real_others: the other measures on the same real meshes, name -> (N,).
+
+    Returns:
+        ``effect_sd`` (signed mean Delta / sigma), ``effect_abs_sd`` (mean |Delta| / sigma),
+        ``sigma``; the sweep's ends against the real 2nd and 98th percentiles
+        (``ends``); and per other measure ``leakage`` (as the module says), ``real_slope``
+        (least-squares slope of the standardised measure on the standardised target over real
+        meshes) and ``leakage_excess`` (|mean Delta_j / sigma_j - slope * effect_sd| over
+        |effect_sd|: what the sweep moves beyond what real data move together); ``max`` and
+        ``max_excess`` over the others.
+    """
+    t = np.asarray(target, dtype=np.float64)
+    if t.ndim != 2 or t.shape[1] < 2:
+        raise EvaluationError(f"sweep measures must be (M, K) with K >= 2, got {t.shape}")
+    real_t = np.asarray(real_target, dtype=np.float64)
+    sigma = float(real_t.std())
+    if not sigma > 0:
+        raise EvaluationError("the real meshes' target measure has no spread")
+    delta = t[:, -1] - t[:, 0]  # (M,)
+    effect = float(delta.mean() / sigma)
+    effect_abs = float(np.abs(delta).mean() / sigma)
+    p2, p98 = np.percentile(real_t, [2.0, 98.0])
+    lo_end, hi_end = (t[:, 0], t[:, -1]) if effect >= 0 else (t[:, -1], t[:, 0])
+    out: dict = {
+        "effect_sd": effect,
+        "effect_abs_sd": effect_abs,
+        "sigma": sigma,
+        "ends": {
+            "real_p2": float(p2),
+            "real_p98": float(p98),
+            "low_end_median": float(np.median(lo_end)),
+            "high_end_median": float(np.median(hi_end)),
+            "low_end_below_p2": float((lo_end < p2).mean()),
+            "high_end_above_p98": float((hi_end > p98).mean()),
+            "inside": bool(np.median(lo_end) >= p2 and np.median(hi_end) <= p98),
+        },
+        "leakage": {},
+    }
+    zt = (real_t - real_t.mean()) / sigma
+    for name, values in others.items():
+        v = np.asarray(values, dtype=np.float64)
+        real_j = np.asarray(real_others[name], dtype=np.float64)
+        s_j = float(real_j.std())
+        if not s_j > 0 or v.shape != t.shape:
+            continue
+        d_j = v[:, -1] - v[:, 0]
+        slope = float(((real_j - real_j.mean()) / s_j) @ zt / len(zt))
+        leak = float(np.abs(d_j).mean() / s_j / max(effect_abs, 1e-12))
+        excess = float(abs(d_j.mean() / s_j - slope * effect) / max(abs(effect), 1e-12))
+        out["leakage"][name] = {
+            "leakage": leak,
+            "effect_sd": float(d_j.mean() / s_j),
+            "real_slope": slope,
+            "leakage_excess": excess,
+        }
+    values = out["leakage"].values()
+    out["max_leakage"] = max((x["leakage"] for x in values), default=0.0)
+    out["max_leakage_excess"] = max((x["leakage_excess"] for x in values), default=0.0)
+    return out

@@ -1,0 +1,178 @@
+"""A linear shape basis of the training meshes (PCA) and the generator that emits its
+coefficients (control issue: ``generator_output=basis:K``).
+
+The paper's human meshes are samples of a 10-component PCA body model, and anny bodies are
+reconstructed to 0.006 mm by 32 components: the data are low-dimensional. A generator that
+makes K coefficients c of such a basis produces meshes ``mean + B c`` that stay in the data's
+span by construction; their charts ``W (mean + B c)``, normalised as real charts are, are what
+the critic, the chart FCN and mean-FID see, so nothing downstream changes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+from rank3dgan.geometry.torch_ops import sample_charts
+from rank3dgan.models.config import GeneratorConfig
+
+
+@dataclass
+class LinearBasis:
+    """Mean mesh and the leading principal directions of a set of meshes in correspondence.
+
+    A mesh is ``mean + sum_k coeff_k * std_k * components_k``; whitened coefficients have unit
+    variance over the training set.
+    """
+
+    mean: Tensor
+    """Mean mesh, shape (V, 3), metres."""
+    components: Tensor
+    """Orthonormal directions (flattened over V x 3), shape (K, V, 3)."""
+    std: Tensor
+    """Std of the training meshes along each direction, shape (K,), metres."""
+    explained: float
+    """Fraction of the training set's variance the K directions explain."""
+
+    @classmethod
+    def fit(cls, verts: Tensor, size: int) -> LinearBasis:
+        """PCA of meshes.
+
+        Args:
+            verts: training meshes, shape (N, V, 3).
+            size: K, directions to keep (at most min(N - 1, 3V)).
+
+        Returns:
+            The basis.
+
+        Raises:
+            ValueError: K < 1 or larger than the data allow.
+        """
+        n, v, _ = verts.shape
+        if not 1 <= size <= min(n - 1, 3 * v):
+            raise ValueError(
+                f"basis size must be in [1, {min(n - 1, 3 * v)}] for {n} meshes of {v} "
+                f"vertices, got {size}"
+            )
+        x = verts.reshape(n, -1).double()  # (N, 3V)
+        mean = x.mean(0)
+        _, s, vh = torch.linalg.svd(x - mean, full_matrices=False)  # s (min,), vh (min, 3V)
+        var = s**2 / max(n - 1, 1)
+        return cls(
+            mean=mean.reshape(v, 3).float(),
+            components=vh[:size].reshape(size, v, 3).float(),
+            std=var[:size].sqrt().clamp_min(1e-12).float(),
+            explained=float(var[:size].sum() / var.sum().clamp_min(1e-300)),
+        )
+
+    @property
+    def size(self) -> int:
+        return int(self.components.shape[0])
+
+    def coefficients(self, verts: Tensor) -> Tensor:
+        """Whitened coefficients of meshes (B, V, 3) -> (B, K) (least squares, exact in span)."""
+        d = (verts - self.mean).reshape(len(verts), -1)  # (B, 3V)
+        return d @ self.components.reshape(self.size, -1).T / self.std
+
+    def meshes(self, coefficients: Tensor) -> Tensor:
+        """Whitened coefficients (B, K) -> meshes (B, V, 3)."""
+        flat = (coefficients * self.std) @ self.components.reshape(self.size, -1)  # (B, 3V)
+        return self.mean + flat.reshape(len(coefficients), *self.mean.shape)
+
+    def state(self) -> dict:
+        """Checkpoint form."""
+        return {
+            "mean": self.mean.cpu(),
+            "components": self.components.cpu(),
+            "std": self.std.cpu(),
+            "explained": float(self.explained),
+        }
+
+    @classmethod
+    def from_state(cls, state: dict) -> LinearBasis:
+        return cls(
+            state["mean"].float(),
+            state["components"].float(),
+            state["std"].float(),
+            float(state["explained"]),
+        )
+
+
+class BasisGenerator(nn.Module):
+    """G(z, r) -> whitened basis coefficients -> mesh -> normalised charts.
+
+    An MLP (ReLU, ``config.mlp_widths``) maps (z, r) to K coefficients; the mesh is
+    ``basis.meshes(c)`` and the charts are ``normalize(W mesh)``, precomputed as one affine map
+    (chart_mean + c @ chart_basis), so a step costs a (B, K) x (K, K_c 3 n^2) product.
+
+    Args:
+        config: ``output == "basis"``; ``basis_size`` must equal the basis's K.
+        basis: the training set's basis.
+        sampling: W, sparse (K_c n^2, V).
+        normalize: the chart normalisation, raw charts (B, K_c, 3, n, n) -> normalised ones;
+            must be affine ("dataset" or "residual").
+    """
+
+    def __init__(self, config: GeneratorConfig, basis: LinearBasis, sampling: Tensor, normalize):
+        super().__init__()
+        if basis.size != config.basis_size:
+            raise ValueError(f"basis has {basis.size} directions, config {config.basis_size}")
+        self.config = config
+        layers: list[nn.Module] = []
+        width = config.latent_dim + config.num_attributes
+        for w in config.mlp_widths:
+            layers += [nn.Linear(width, w), nn.ReLU()]
+            width = w
+        layers.append(nn.Linear(width, basis.size))
+        self.mlp = nn.Sequential(*layers)
+        n = config.chart_size
+        with torch.no_grad():
+            mean_chart = normalize(sample_charts(sampling, basis.mean[None].to(sampling), n))
+            zero = normalize(torch.zeros_like(mean_chart))
+            comp = sampling_components(sampling, basis, n)  # (K, K_c, 3, n, n) raw, no mean
+            chart_basis = normalize(comp) - zero  # linear part of the affine normalisation
+        # Rebuilt from the stored basis with the network, so not in the state dict.
+        self.register_buffer("mesh_mean", basis.mean.clone(), persistent=False)
+        self.register_buffer(
+            "mesh_basis", (basis.components * basis.std[:, None, None]).clone(), persistent=False
+        )
+        self.register_buffer("chart_mean", mean_chart[0].float(), persistent=False)
+        self.register_buffer(
+            "chart_basis", chart_basis.reshape(basis.size, -1).float(), persistent=False
+        )
+
+    def set_epoch(self, epoch: int) -> None:
+        """No epoch-dependent layers (kept for the training loop's interface)."""
+
+    def forward(self, z: Tensor, r: Tensor | None = None):
+        """Generate.
+
+        Args:
+            z: (B, latent_dim).
+            r: (B, A) or None when A = 0.
+
+        Returns:
+            GeneratorOutput with charts (B, K_c, 3, n, n), log_scale None, verts (B, V, 3).
+        """
+        from rank3dgan.models.generator import GeneratorOutput
+
+        cfg = self.config
+        if r is None:
+            r = z.new_zeros(z.shape[0], 0)
+        if z.shape[-1] != cfg.latent_dim or r.shape[-1] != cfg.num_attributes:
+            raise ValueError(
+                f"expected z (B, {cfg.latent_dim}) and r (B, {cfg.num_attributes}), got "
+                f"{tuple(z.shape)} and {tuple(r.shape)}"
+            )
+        c = self.mlp(torch.cat((z, r), dim=1))  # (B, K) whitened coefficients
+        charts = (c @ self.chart_basis).reshape(-1, *self.chart_mean.shape) + self.chart_mean
+        verts = self.mesh_mean + torch.einsum("bk,kvc->bvc", c, self.mesh_basis)
+        return GeneratorOutput(charts, None, verts)
+
+
+def sampling_components(sampling: Tensor, basis: LinearBasis, size: int) -> Tensor:
+    """Raw charts of the basis directions, W @ (std_k B_k): (K, K_c, 3, n, n)."""
+    comps = (basis.components * basis.std[:, None, None]).to(sampling)
+    return sample_charts(sampling, comps, size)

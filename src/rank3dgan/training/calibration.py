@@ -1,0 +1,134 @@
+"""Post-hoc slider calibration (control issue): r = -1 ... +1 spans the data's range, no further.
+
+The generator's rank loss rewards an ever larger score gap, so G(z, +-1) can overshoot the
+real meshes' range of the attribute. After training, the model's own rank score of G(z, r) is
+traced over r; the user's slider [-1, 1] is mapped linearly onto the part of the trained range
+[-1, 1] where the median score over z lies between the real training meshes' ``low_q`` and
+``high_q`` percentile scores. The map only ever shrinks the trained range (G never sees r
+outside [-1, 1] in training, so it is not extrapolated).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+
+@dataclass
+class SliderCalibration:
+    """Per attribute, the model's r at the user's r = -1 (``low``) and r = +1 (``high``)."""
+
+    low: Tensor
+    """Shape (A,), in [-1, 1]."""
+    high: Tensor
+    """Shape (A,), in [-1, 1], > low."""
+
+    def to_model(self, r: Tensor) -> Tensor:
+        """User r (B, A) -> the r G was trained on (B, A)."""
+        low, high = self.low.to(r), self.high.to(r)
+        return low + (r + 1) * 0.5 * (high - low)
+
+    def to_user(self, r: Tensor) -> Tensor:
+        """Model r (B, A) (e.g. the encoder's) -> user r (B, A)."""
+        low, high = self.low.to(r), self.high.to(r)
+        return 2 * (r - low) / (high - low) - 1
+
+    def state(self) -> dict:
+        return {"low": self.low.cpu(), "high": self.high.cpu()}
+
+    @classmethod
+    def from_state(cls, state: dict) -> SliderCalibration:
+        return cls(state["low"].float(), state["high"].float())
+
+
+def crossing(t: np.ndarray, score: np.ndarray, level: float, side: str) -> float:
+    """Where a score curve, made non-decreasing by a running max, reaches ``level``.
+
+    Args:
+        t: increasing grid, shape (T,).
+        score: score at each grid point, shape (T,).
+        level: the score to reach.
+        side: "low" gives the first t with score >= level (t[0] when already above);
+            "high" gives the last t with score <= level (t[-1] when never above).
+
+    Returns:
+        t at the crossing, linearly interpolated between grid points.
+    """
+    s = np.maximum.accumulate(np.asarray(score, dtype=np.float64))
+    if side == "low":
+        if s[0] >= level:
+            return float(t[0])
+        if s[-1] < level:
+            return float(t[-1])
+    else:
+        if s[-1] <= level:
+            return float(t[-1])
+        if s[0] > level:
+            return float(t[0])
+    k = int(np.searchsorted(s, level, side="left" if side == "low" else "right"))
+    k = min(max(k, 1), len(t) - 1)
+    s0, s1 = s[k - 1], s[k]
+    w = 0.0 if s1 <= s0 else (level - s0) / (s1 - s0)
+    return float(t[k - 1] + np.clip(w, 0.0, 1.0) * (t[k] - t[k - 1]))
+
+
+@torch.no_grad()
+def fit_calibration(
+    score: Callable[[Tensor, Tensor], Tensor],
+    real_scores: Tensor,
+    latent_dim: int,
+    count: int = 64,
+    points: int = 41,
+    low_q: float = 2.0,
+    high_q: float = 98.0,
+    min_span: float = 0.2,
+    seed: int = 0,
+) -> tuple[SliderCalibration, dict]:
+    """Fit the calibration of every attribute from G's score curve.
+
+    Args:
+        score: (z (B, latent_dim), r (B, A)) -> the critic's rank scores of G(z, r), (B, A).
+        real_scores: D's rank scores of the real training meshes, shape (N, A).
+        latent_dim: z's dimension.
+        count: latents z per grid point.
+        points: grid points of r over [-1, 1].
+        low_q, high_q: real score percentiles the slider's ends go to.
+        min_span: the shortest mapped range (a flat score curve would otherwise collapse it).
+        seed: seeds z.
+
+    Returns:
+        The calibration and a JSON-able record (grid, median score curves, real percentiles).
+    """
+    device = real_scores.device
+    num_attr = real_scores.shape[1]
+    z = torch.randn(count, latent_dim, generator=torch.Generator().manual_seed(seed)).to(device)
+    t = np.linspace(-1.0, 1.0, points)
+    low, high, record = [], [], {"r": t.tolist(), "attributes": []}
+    for a in range(num_attr):
+        curve = []
+        for value in t:
+            r = torch.zeros(count, num_attr, device=device)
+            r[:, a] = float(value)
+            curve.append(float(score(z, r)[:, a].median()))
+        q_lo, q_hi = np.percentile(real_scores[:, a].cpu().numpy(), [low_q, high_q])
+        lo, hi = crossing(t, curve, q_lo, "low"), crossing(t, curve, q_hi, "high")
+        if hi - lo < min_span:
+            mid = float(np.clip((lo + hi) / 2, -1 + min_span / 2, 1 - min_span / 2))
+            lo, hi = mid - min_span / 2, mid + min_span / 2
+        low.append(lo)
+        high.append(hi)
+        record["attributes"].append(
+            {
+                "score": curve,
+                "real_low": float(q_lo),
+                "real_high": float(q_hi),
+                "low": lo,
+                "high": hi,
+            }  # fmt: skip
+        )
+    cal = SliderCalibration(torch.tensor(low), torch.tensor(high))
+    return cal, record

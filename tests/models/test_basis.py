@@ -1,0 +1,74 @@
+"""The PCA basis and the basis generator: exact on data in the span, charts that are the
+normalised charts of the generator's own mesh."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from rank3dgan.models.basis import BasisGenerator, LinearBasis
+from rank3dgan.models.config import GeneratorConfig
+
+
+def low_rank_meshes(n: int, v: int, rank: int, seed: int = 0) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    mean = torch.randn(v, 3, generator=g)
+    dirs = torch.randn(rank, v * 3, generator=g)
+    coef = torch.randn(n, rank, generator=g) * torch.arange(rank, 0, -1)
+    return (mean.reshape(-1) + coef @ dirs).reshape(n, v, 3)
+
+
+def test_basis_is_exact_on_meshes_in_its_span():
+    verts = low_rank_meshes(50, 30, 5)
+    basis = LinearBasis.fit(verts, 5)
+    assert basis.explained == pytest.approx(1.0, abs=1e-6)
+    back = basis.meshes(basis.coefficients(verts))
+    torch.testing.assert_close(back, verts, atol=1e-4, rtol=0)
+    comps = basis.components.reshape(5, -1)
+    torch.testing.assert_close(comps @ comps.T, torch.eye(5), atol=1e-5, rtol=0)
+    # Whitened: unit variance over the training set, directions sorted by variance.
+    c = basis.coefficients(verts)
+    torch.testing.assert_close(c.var(0), torch.ones(5), atol=1e-3, rtol=0)
+    assert torch.all(basis.std[:-1] >= basis.std[1:])
+    again = LinearBasis.from_state(basis.state())
+    torch.testing.assert_close(again.meshes(c), back)
+
+
+def test_basis_size_is_checked():
+    with pytest.raises(ValueError, match="basis size"):
+        LinearBasis.fit(low_rank_meshes(4, 3, 2), 4)
+
+
+def test_basis_generator_charts_are_the_normalised_charts_of_its_mesh(
+    sphere_mesh, sphere_structure
+):
+    from rank3dgan.charts.multichart import build_chart_operators
+    from rank3dgan.geometry.torch_ops import sample_charts, to_torch_sparse
+    from rank3dgan.training.data import ChartNormalizer
+
+    verts0, faces = sphere_mesh
+    n = 8
+    ops = build_chart_operators(verts0, faces, sphere_structure, n)
+    w = to_torch_sparse(ops.sampling)
+    g = torch.Generator().manual_seed(1)
+    base = torch.from_numpy(np.asarray(verts0, np.float32))
+    meshes = base * (1 + 0.1 * torch.randn(40, 1, 3, generator=g))  # (40, V, 3)
+    meshes = meshes + 0.01 * torch.randn(40, *base.shape, generator=g)
+    norm = ChartNormalizer.fit(sample_charts(w, meshes, n), "residual", target_std=0.05)
+    basis = LinearBasis.fit(meshes, 6)
+    k = sphere_structure.n_charts
+    cfg = GeneratorConfig(
+        num_charts=k, chart_size=n, num_attributes=1, latent_dim=4, widths=(8, 8),
+        output="basis", basis_size=6, mlp_widths=(16,),
+    )  # fmt: skip
+    G = BasisGenerator(cfg, basis, w, lambda c: norm.normalize(c)[0])
+    out = G(torch.randn(3, 4), torch.rand(3, 1))
+    assert out.charts.shape == (3, k, 3, n, n) and out.verts.shape == (3, *base.shape)
+    expected = norm.normalize(sample_charts(w, out.verts, n))[0]
+    torch.testing.assert_close(out.charts, expected, atol=1e-4, rtol=1e-4)
+    # Gradients reach the MLP through the charts.
+    out.charts.sum().backward()
+    assert all(p.grad is not None for p in G.parameters())
+    # The basis buffers are rebuilt, not saved: the state dict holds the MLP only.
+    assert all(key.startswith("mlp.") for key in G.state_dict())

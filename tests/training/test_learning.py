@@ -1,0 +1,115 @@
+"""Training learns (control issue): a tiny basis-head run through ``train()`` itself, with its
+data pipeline, normaliser and pair batching, ranks held-out real pairs well above chance and
+makes a slider whose independent measure (volume) rises; its encoder round trip and slider
+calibration are checked on the same run."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from rank3dgan.training import load_checkpoint, read_checkpoint, train
+from rank3dgan.training.calibration import SliderCalibration, crossing, fit_calibration
+
+TINY_BASIS = dict(
+    generator_output="basis:16",
+    mlp_widths=(32,),
+    latent_dim=8,
+    critic_widths=(8, 16, 16, 16),
+    batch_size=16,
+    pair_batch_size=16,
+    encoder_steps=150,
+    encoder_lr=1e-3,
+    log_every=20,
+    eval_every=1000,
+    sample_every=0,
+    checkpoint_every=1000,
+    sample_count=2,
+    sweep_points=3,
+    lr_generator=1e-3,
+    lr_critic=1e-3,
+    calibrate=True,
+)
+
+
+@pytest.fixture(scope="module")
+def learning_data(tmp_path_factory):
+    from rank3dgan.data import prepare_dataset
+
+    out = tmp_path_factory.mktemp("learn") / "lite"
+    prepare_dataset("anny-body-lite", out, n_meshes=240, n_pairs=400, holdout=0.25, seed=3)
+    return out
+
+
+@pytest.fixture(scope="module")
+def learned(learning_data, tmp_path_factory):
+    run = tmp_path_factory.mktemp("learn") / "run"
+    path = train("cpu-body", learning_data, run, steps=100, overrides=TINY_BASIS, progress=False)
+    return path
+
+
+def test_training_learns_to_rank_and_to_move_volume(learned, learning_data):
+    from rank3dgan.evaluation import EvalConfig, evaluate
+
+    cfg = EvalConfig(n_samples=16, sweep_latents=8, sweep_steps=3, kid_subsets=2,
+                     max_train_reference=120, fcn_steps=1)  # fmt: skip
+    report = evaluate(learned, learning_data, config=cfg, calibrated=False)
+    assert report["ranking_accuracy"]["weight"]["accuracy"] > 0.8  # chance is 0.5
+    control = report["control"]["weight"]
+    assert control["effect_measure"] == "volume" and control["effect_trusted"]
+    assert control["effect_sd"] > 0.2
+    # The basis head keeps meshes in the data's span: as close to real ones as held-out ones.
+    assert report["nearest_real"]["ratio"] < 1.5
+
+
+def test_encoder_round_trip_of_a_trained_tiny_model(learned, learning_data):
+    from rank3dgan.data import load_dataset
+
+    model = load_checkpoint(learned)
+    ds = load_dataset(learning_data)
+    held = np.asarray(ds.verts[ds.mesh_split == 1][:32], np.float32)
+    back = model.reconstruct(torch.from_numpy(held)).numpy()
+    err_mm = np.linalg.norm(back - held, axis=-1).mean() * 1000
+    # Against the spread of the data: the mean mesh is this far from held-out meshes.
+    mean_mm = np.linalg.norm(held - held.mean(0), axis=-1).mean() * 1000
+    assert err_mm < 0.6 * mean_mm, (err_mm, mean_mm)
+
+
+def test_calibration_is_stored_and_applied(learned):
+    state = read_checkpoint(learned)
+    cal = SliderCalibration.from_state(state["calibration"])
+    assert -1.0 <= float(cal.low[0]) < float(cal.high[0]) <= 1.0
+    model = load_checkpoint(learned)
+    raw = load_checkpoint(learned, calibrated=False)
+    z = model.sample_latents(2, seed=0)
+    r = torch.tensor([[-1.0], [1.0]])
+    # The calibrated model at user r = -1/+1 is the raw one at G's r = low/high.
+    g = torch.stack((cal.low, cal.high))
+    torch.testing.assert_close(model.meshes(z, r), raw.meshes(z, g))
+    # Encoding reports r on the user's scale.
+    verts = raw.meshes(z, g)
+    torch.testing.assert_close(
+        model.encode(verts)[1], cal.to_user(raw.encode(verts)[1]), rtol=0, atol=1e-5
+    )
+
+
+def test_crossing_of_a_known_curve():
+    t = np.linspace(-1, 1, 21)
+    assert crossing(t, 3 * t, 1.5, "low") == pytest.approx(0.5)
+    assert crossing(t, 3 * t, 1.5, "high") == pytest.approx(0.5)
+    assert crossing(t, 3 * t, -9.0, "low") == -1.0  # already above at the start
+    assert crossing(t, 3 * t, 9.0, "high") == 1.0  # never above
+    wiggly = 3 * t + 0.2 * (np.arange(21) % 2)  # a running max makes it monotone
+    assert crossing(t, wiggly, 1.5, "low") <= 0.5
+
+
+def test_fit_calibration_maps_the_slider_onto_the_real_score_range():
+    real = torch.linspace(-1.5, 1.5, 10001)[:, None]  # real scores, uniform
+    cal, record = fit_calibration(lambda z, r: 3 * r, real, latent_dim=4, count=4, points=201)
+    # 2nd / 98th percentiles are -1.44 / 1.44; G's score 3 r reaches them at r = -0.48 / 0.48.
+    assert float(cal.low[0]) == pytest.approx(-0.48, abs=1e-3)
+    assert float(cal.high[0]) == pytest.approx(0.48, abs=1e-3)
+    r = torch.tensor([[-1.0], [0.3], [1.0]])
+    torch.testing.assert_close(cal.to_user(cal.to_model(r)), r)
+    assert record["attributes"][0]["real_high"] == pytest.approx(1.44, abs=1e-3)

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 RESULTS = Path(__file__).parent / "results"
@@ -26,6 +25,7 @@ COLUMNS = (
     ("low_end_below_p2", "low ends < p2"),
     ("leak_height", "leak height"),
     ("leak_max", "leak max (measure)"),
+    ("excess_max", "excess max (measure)"),
     ("sweep_ratio", "nearest real, sweep ×"),
     ("random_ratio", "nearest real, random ×"),
     ("cov", "COV"),
@@ -42,6 +42,7 @@ def row_of(report: dict, label: str, command: str, calibrated: bool) -> dict:
     c = report["control"][name]
     leaks = c.get("leakage", {})
     worst = max(leaks.items(), key=lambda kv: kv[1]["leakage"], default=(None, {}))
+    ex = max(leaks.items(), key=lambda kv: kv[1]["leakage_excess"], default=(None, {}))
     return {
         "label": label,
         "command": command,
@@ -63,7 +64,9 @@ def row_of(report: dict, label: str, command: str, calibrated: bool) -> dict:
         "mean_fid": report["mean_fid_matched"],
         "mean_fid_floor": report["mean_fid_real_floor"],
         "reconstruction_mm": report["reconstruction_mm"],
+        "excess_max": f"{ex[1].get('leakage_excess', float('nan')):.2f} ({ex[0]})",
         "leakage": {k: round(v["leakage"], 3) for k, v in leaks.items()},
+        "leakage_excess": {k: round(v["leakage_excess"], 3) for k, v in leaks.items()},
     }
 
 
@@ -114,17 +117,20 @@ def main() -> None:
     p.add_argument("--no-calibration", action="store_true")
     p.add_argument("--out", help="also write the evaluation report here")
     p.add_argument("--table", action="store_true", help="only rewrite control.md")
+    p.add_argument("--report", help="make the row from a saved results.json instead")
     args = p.parse_args()
     RESULTS.mkdir(exist_ok=True)
     store = RESULTS / "control.jsonl"
     if not args.table:
-        from rank3dgan.evaluation import evaluate
+        if args.report:
+            report = json.loads(Path(args.report).read_text())
+        else:
+            from rank3dgan.evaluation import evaluate
 
-        t = time.perf_counter()
-        report = evaluate(args.checkpoint, args.data, fcn=args.fcn, out_dir=args.out,
-                          calibrated=not args.no_calibration)  # fmt: skip
+            report = evaluate(args.checkpoint, args.data, fcn=args.fcn, out_dir=args.out,
+                              calibrated=not args.no_calibration)  # fmt: skip
         row = row_of(report, args.label, args.command, not args.no_calibration)
-        row["eval_seconds"] = round(time.perf_counter() - t, 1)
+        row["eval_seconds"] = report["seconds"]["total"]
         with open(store, "a") as f:
             f.write(json.dumps(row) + "\n")
         print(json.dumps(row))

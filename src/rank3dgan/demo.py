@@ -1,8 +1,9 @@
 """``make demo``: the main job on the built-in data (the anny body model from PyPI).
 
-With the shipped models (``models/body-weight-cpu.pt``, ``models/face-happy-cpu.pt``) the demo
-generates the weight sweep and the happy sweep: OBJ meshes, ``grid.png`` and ``latents.json``
-under ``out/demo/``. Until they are trained, it runs the geometry core on the built-in anny
+With the shipped models (``models/body-weight-cpu.pt``, ``face-happy-cpu.pt``,
+``body-weight-gender-cpu.pt``, ``arms-raised-cpu.pt``) the demo generates the weight, happy
+and raised-arms sweeps and the weight x gender plane: OBJ meshes, ``grid.png`` and
+``latents.json`` under ``out/demo/``. Until they are trained, it runs the geometry core on the built-in anny
 bodies instead: each template's multi-chart tensor, a picture of the charts and the mesh ->
 charts -> mesh round-trip report (errors in mm).
 
@@ -20,10 +21,12 @@ from pathlib import Path
 OUT = Path("out/demo")
 MODELS = Path(__file__).resolve().parents[2] / "models"
 SHIPPED = (
-    ("body-weight-cpu.pt", "weight", "body-weight"),
-    ("face-happy-cpu.pt", "happy", "face-happy"),
+    ("body-weight-cpu.pt", ("weight",), "body-weight"),
+    ("face-happy-cpu.pt", ("happy",), "face-happy"),
+    ("body-weight-gender-cpu.pt", ("weight", "gender"), "body-weight-gender"),
+    ("arms-raised-cpu.pt", ("raised_arms",), "arms-raised"),
 )
-"""(checkpoint in models/, attribute swept, output folder under out/demo/)."""
+"""(checkpoint in models/, attributes swept (two: a plane), output folder under out/demo/)."""
 
 
 def run_roundtrip_demo(out: Path = OUT) -> list[dict]:
@@ -70,23 +73,25 @@ def run_generation_demo(out: Path = OUT, models: Path = MODELS) -> list[Path]:
     from rank3dgan.apps.generate import generate
 
     written = []
-    for file, attribute, name in SHIPPED:
+    for file, attributes, name in SHIPPED:
         checkpoint = models / file
+        what = " x ".join(attributes)
         if not checkpoint.is_file():
-            print(f"demo: {checkpoint} is not trained yet; skipping the {attribute} sweep")
+            print(f"demo: {checkpoint} is not trained yet; skipping the {what} sweep")
             continue
+        plane = len(attributes) == 2
         result = generate(
             checkpoint,
             out / name,
-            attributes=(attribute,),
-            steps=7,
+            attributes=attributes,
+            steps=5 if plane else 7,
             seed=0,
-            count=3,
+            count=1 if plane else 3,
             overwrite=True,
         )
         print(
-            f"demo: {attribute} sweep of {checkpoint.name}: {len(result.files)} OBJ meshes,"
-            f" {result.grid} and {result.latents}"
+            f"demo: {what} {'plane' if plane else 'sweep'} of {checkpoint.name}:"
+            f" {len(result.files)} OBJ meshes, {result.grid} and {result.latents}"
         )
         written.append(result.out)
     return written

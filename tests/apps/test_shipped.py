@@ -1,6 +1,8 @@
-"""The shipped models (models/*.pt): every command works on them and a larger r ranks higher
-under the model's own ranker. Skipped until the models are trained. RANK3DGAN_MODELS=DIR points
-them at candidate models elsewhere."""
+"""The shipped models (models/*.pt): every command works on them, and each slider is judged
+with independent measures (volume, height, size, arm angle, a ridge fitted on real meshes)
+through the real ``evaluate`` path, against the numbers of its model card
+(``models/cards.json``), never with the model's own ranker. Skipped until the models are
+trained. RANK3DGAN_MODELS=DIR points them at candidate models elsewhere."""
 
 from __future__ import annotations
 
@@ -16,7 +18,13 @@ from rank3dgan.apps.generate import generate
 from rank3dgan.apps.latents import load_model
 
 MODELS = Path(os.environ.get("RANK3DGAN_MODELS", Path(__file__).resolve().parents[2] / "models"))
-SHIPPED = [("body-weight-cpu.pt", "weight"), ("face-happy-cpu.pt", "happy")]
+SHIPPED = [
+    ("body-weight-cpu.pt", "weight"),
+    ("face-happy-cpu.pt", "happy"),
+    ("body-weight-gender-cpu.pt", "weight"),
+    ("arms-raised-cpu.pt", "raised_arms"),
+]
+CARDS = Path(__file__).resolve().parents[2] / "models" / "cards.json"
 
 
 def _shipped(name: str) -> Path:
@@ -27,20 +35,42 @@ def _shipped(name: str) -> Path:
 
 
 @pytest.mark.parametrize(("name", "attribute"), SHIPPED)
-def test_shipped_model_generates_and_larger_r_ranks_higher(name, attribute, tmp_path):
+def test_shipped_model_generates_a_sweep(name, attribute, tmp_path):
     path = _shipped(name)
-    count, steps = 4, 5
+    count, steps = 2, 3
     result = generate(
         path, tmp_path / "sweep", attributes=(attribute,), steps=steps, count=count, size=64
     )
     assert len(result.files) == count * steps and result.grid.is_file()
-    verts = result.verts  # (count * steps, V, 3), z-major
-    assert np.isfinite(verts).all()
-    loaded = load_model(path)
-    column = loaded.attribute_index(attribute)
-    scores = loaded.model.rank(torch.from_numpy(verts))[:, column].reshape(count, steps).numpy()
-    assert (scores[:, -1] > scores[:, 0]).all(), scores  # r = 1 above r = -1 for every z
-    assert (np.diff(scores.mean(axis=0)) > 0).all(), scores  # and monotone on average
+    assert np.isfinite(result.verts).all()
+
+
+@pytest.mark.parametrize("name", [n for n, _ in SHIPPED])
+def test_shipped_slider_meets_its_model_card_on_independent_measures(name, tmp_path):
+    """A quick ``evaluate`` (16 latents x 3 r) on freshly prepared data of the model's source:
+    effect and leakage on independent measures match the card, within sampling error."""
+    import json
+
+    from rank3dgan.data import prepare_dataset
+    from rank3dgan.evaluation import EvalConfig, evaluate
+
+    path = _shipped(name)
+    card = json.loads(CARDS.read_text())[name]
+    data = prepare_dataset(
+        card["source"], tmp_path / "data", n_meshes=300, n_pairs=60, holdout=0.2, seed=11,
+        attributes=tuple(card["attributes"]), source_options=card.get("source_options"),
+    ).path  # fmt: skip
+    cfg = EvalConfig(n_samples=32, sweep_latents=16, sweep_steps=3, kid_subsets=2,
+                     max_train_reference=240, fcn_steps=1)  # fmt: skip
+    report = evaluate(path, data, config=cfg)
+    for attribute, expected in card["sliders"].items():
+        control = report["control"][attribute]
+        assert control["effect_measure"] == expected["measure"]
+        effect = control["effect_sd"]
+        assert abs(effect - expected["effect_sd"]) <= 0.25 * abs(expected["effect_sd"]) + 0.15
+        for measure, limit in expected["leakage_at_most"].items():
+            assert control["leakage"][measure]["leakage"] <= limit, (measure, control["leakage"])
+        assert control["sweep_nearest_real_ratio"] <= expected["sweep_ratio_at_most"]
 
 
 @pytest.mark.parametrize(("name", "attribute"), SHIPPED)

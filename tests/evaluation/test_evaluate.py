@@ -113,8 +113,14 @@ def test_evaluate_reports_every_metric(checkpoint, lite_data, fcn_path, tmp_path
         assert key in report, key
     assert report["mean_fid"] >= 0 and 0 <= report["cov"] <= 1 and 0 <= report["one_nna"] <= 1
     control = report["control"]["weight"]
-    assert -1 <= control["rho_mean"] <= 1 and "volume" in control["geometric"]
-    assert set(control["leakage"]) >= {"height", "muscle", "max"}
+    assert control["effect_measure"] == "volume"
+    assert set(control["leakage"]) >= {"height", "width", "size", "ridge muscle", "ridge height"}
+    assert any(k.startswith("part_size ") for k in control["leakage"])
+    assert "mass" not in control["leakage"]  # a function of volume, not leakage
+    assert "volume" in control["secondary"]["geometric"]
+    assert {"effect_sd[weight: volume]", "leakage[weight -> height]", "cov", "one_nna",
+            "nearest_real_ratio[random]", "nearest_real_ratio[sweep weight]"} <= set(
+        report["targets"])  # fmt: skip
     assert 0 <= report["ranking_accuracy"]["weight"]["accuracy"] <= 1
     assert report["nearest_real"]["holdout_pipeline_mm"] > 0
     assert (tmp_path / "rep" / "report.md").exists()

@@ -135,3 +135,19 @@ def test_mesh_measures_of_a_box():
     assert m["height"][0] == pytest.approx(0.5) and m["width"][0] == pytest.approx(2.0)
     assert m["depth"][0] == pytest.approx(1.0)
     assert m["volume"][0] == pytest.approx(1000.0)  # 1 m^3 in litres
+
+
+def test_real_slope_is_taken_along_the_attribute_when_it_is_known():
+    """Volume grows with weight and with height; weight does not change height. A slider that
+    moves volume and not height has no excess leakage along the attribute, though height and
+    volume are correlated in the data."""
+    rng = np.random.default_rng(1)
+    weight, height = rng.normal(size=(2, 20000))
+    volume = weight + height  # (N,)
+    target = np.stack([np.full(8, -1.0), np.full(8, 1.0)], axis=1)  # volume moves
+    flat = np.zeros((8, 2))  # height does not
+    by_measure = slider_effect(target, {"height": flat}, volume, {"height": height})
+    assert by_measure["leakage"]["height"]["real_slope"] == pytest.approx(0.707, abs=0.02)
+    along = slider_effect(target, {"height": flat}, volume, {"height": height}, weight)
+    assert along["leakage"]["height"]["real_slope"] == pytest.approx(0.0, abs=0.03)
+    assert along["leakage"]["height"]["leakage_excess"] == pytest.approx(0.0, abs=0.03)

@@ -76,6 +76,7 @@ DATA_OF = {
     "paper-body64": "body",
     "paper-face128": "face",
     "cpu-body-global-scale": "lite",
+    "cpu-body-charts": "lite",
     "paper-body64-residual": "body",
 }
 
@@ -85,7 +86,10 @@ def test_preset_trains_saves_resumes_and_generates(preset, datasets, tmp_path):
     run = tmp_path / "run"
     extra = {"landmark_start_epoch": 0} if preset == "paper-body64" else {}
     if preset == "cpu-body-global-scale":  # G predicts per-chart log-scales, D sees them
-        preset, extra = "cpu-body", {"normalization": "per-mesh", "global_scale": True}
+        preset = "cpu-body"
+        extra = {"normalization": "per-mesh", "global_scale": True, "generator_output": "charts"}
+    if preset == "cpu-body-charts":  # the reference's pixel head on the CPU preset
+        preset, extra = "cpu-body", {"generator_output": "charts"}
     if preset == "paper-body64-residual":  # landmark layer on deviations + mean chart, rank GP
         preset = "paper-body64"
         extra = {"landmark_start_epoch": 0, "normalization": "residual", "rank_gp_weight": 1.0}

@@ -489,9 +489,10 @@ def _control(model, ds, cfg, ridge, names, real, ridge_trusted_ref) -> dict | No
         if target is not None:
             related = {target, f"ridge {name}", *RELATED.get(target, ())}
             others = {n: v for n, v in measured.items() if n not in related}
+            truth = real.ridge_truth[:, names.index(name)] if name in names else None
             slider = slider_effect(
                 measured[target], others, real_measured[target],
-                {n: real_measured[n] for n in others},
+                {n: real_measured[n] for n in others}, truth,
             )  # fmt: skip
             entry.update(slider)
         # -- secondary: Spearman, monotonic rate, dynamic range ------------------------------

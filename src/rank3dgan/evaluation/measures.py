@@ -97,6 +97,7 @@ def slider_effect(
     others: dict[str, np.ndarray],
     real_target: np.ndarray,
     real_others: dict[str, np.ndarray],
+    real_attribute: np.ndarray | None = None,
 ) -> dict:
     """Effect of a slider on its measure and leakage into the others, in real SDs.
 
@@ -105,13 +106,18 @@ def slider_effect(
         others: other measures along the same sweeps, name -> (M, K).
         real_target: the same measure on real meshes, (N,).
         real_others: the other measures on the same real meshes, name -> (N,).
+        real_attribute: the attribute's ground truth on the same real meshes, (N,), when
+            known. The real slope is then taken along the attribute: (slope of j on it) /
+            (slope of the target measure on it), what j moves per SD of the target when the
+            real attribute changes (volume also grows with height, but weight does not change
+            height). Without it, the slope of j on the target measure itself.
 
     Returns:
         ``effect_sd`` (signed mean Delta / sigma), ``effect_abs_sd`` (mean |Delta| / sigma),
         ``sigma``; the sweep's ends against the real 2nd and 98th percentiles
         (``ends``); and per other measure ``leakage`` (as the module says), ``real_slope``
-        (least-squares slope of the standardised measure on the standardised target over real
-        meshes) and ``leakage_excess`` (|mean Delta_j / sigma_j - slope * effect_sd| over
+        (how far the standardised measure moves per SD of the target over real meshes; see
+        ``real_attribute``) and ``leakage_excess`` (|mean Delta_j / sigma_j - slope * effect_sd| over
         |effect_sd|: what the sweep moves beyond what real data move together); ``max`` and
         ``max_excess`` over the others.
     """
@@ -143,6 +149,12 @@ def slider_effect(
         "leakage": {},
     }
     zt = (real_t - real_t.mean()) / sigma
+    along = zt
+    if real_attribute is not None:
+        att = np.asarray(real_attribute, dtype=np.float64)
+        if att.std() > 0:
+            along = (att - att.mean()) / att.std()
+    slope_t = float(zt @ along / len(zt))
     for name, values in others.items():
         v = np.asarray(values, dtype=np.float64)
         real_j = np.asarray(real_others[name], dtype=np.float64)
@@ -150,7 +162,9 @@ def slider_effect(
         if not s_j > 0 or v.shape != t.shape:
             continue
         d_j = v[:, -1] - v[:, 0]
-        slope = float(((real_j - real_j.mean()) / s_j) @ zt / len(zt))
+        slope = float(((real_j - real_j.mean()) / s_j) @ along / len(zt)) / (
+            slope_t if abs(slope_t) > 1e-12 else 1.0
+        )
         leak = float(np.abs(d_j).mean() / s_j / max(effect_abs, 1e-12))
         excess = float(abs(d_j.mean() / s_j - slope * effect) / max(abs(effect), 1e-12))
         out["leakage"][name] = {

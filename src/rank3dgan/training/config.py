@@ -265,10 +265,18 @@ _BODY_CPU = dict(
     pairs_share_z=True,
     lr_generator=2e-4,
     lr_critic=2e-4,
-    steps=2000,
-    encoder_steps=300,
+    # The control issue's ablation (benchmarks/results/control.md): G emits 64 coefficients
+    # of the training meshes' PCA basis instead of pixels. At the same steps and seed it is
+    # the only recipe that met the slider targets: meshes stay in the data's span (nearest
+    # real ~1x held-out) and r moves volume by ~2 SD with little height leakage; the pixel
+    # head drifts away from the data while its rank loss grows. The calibration maps the
+    # slider onto the real score range.
+    generator_output="basis:64",
+    calibrate=True,
+    steps=1200,
+    encoder_steps=500,
     eval_every=200,
-    sample_every=500,
+    sample_every=400,
     checkpoint_every=200,
 )
 _FACE_CPU = dict(

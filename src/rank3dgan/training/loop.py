@@ -92,8 +92,18 @@ def resolve(
             "not a power of two; pass --set chart_size=32 (or 64, 128)"
         )
     structure = dataset.structure
-    model = config.model(structure.n_charts, n, structure.kind, len(attributes))
     train_meshes = int((dataset.mesh_split == 0).sum())
+    notes = []
+    if config.basis_size is not None and config.basis_size > train_meshes - 1:
+        # A basis cannot have more directions than the training meshes span.
+        size = max(1, train_meshes - 1)
+        notes.append(
+            f"generator_output basis:{config.basis_size} needs more than {train_meshes} "
+            f"training meshes; using basis:{size}"
+        )
+        config = dataclasses.replace(config, generator_output=f"basis:{size}")
+        resolved["config"] = config_to_dict(config)
+    model = config.model(structure.n_charts, n, structure.kind, len(attributes))
     steps_per_epoch = max(1, train_meshes // config.batch_size)
     total = config.steps if config.steps is not None else config.epochs * steps_per_epoch
     resolved.update(
@@ -111,6 +121,7 @@ def resolve(
         },
         steps_per_epoch=steps_per_epoch,
         total_steps=int(total),
+        notes=notes,
     )
     return config, resolved, dataset
 
@@ -182,6 +193,8 @@ def train(
         return run_dir
     if dataset is None:
         raise TrainingError("give the dataset directory (--data DIR)")
+    for note in resolved["notes"]:
+        print(f"note: {note}")
     proc = distributed.setup(device)
     dev = proc.device
     world = proc.world_size

@@ -117,9 +117,9 @@ def slider_effect(
         ``sigma``; the sweep's ends against the real 2nd and 98th percentiles
         (``ends``); and per other measure ``leakage`` (as the module says), ``real_slope``
         (how far the standardised measure moves per SD of the target over real meshes; see
-        ``real_attribute``) and ``leakage_excess`` (|mean Delta_j / sigma_j - slope * effect_sd| over
-        |effect_sd|: what the sweep moves beyond what real data move together); ``max`` and
-        ``max_excess`` over the others.
+        ``real_attribute``) and ``leakage_excess`` (|mean Delta_j / sigma_j - slope *
+        effect_sd| / |effect_sd|: what the sweep moves beyond what real data move together);
+        ``max_leakage`` and ``max_leakage_excess`` over the others.
     """
     t = np.asarray(target, dtype=np.float64)
     if t.ndim != 2 or t.shape[1] < 2:

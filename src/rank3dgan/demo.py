@@ -4,8 +4,8 @@ With the shipped models (``models/body-weight-cpu.pt``, ``face-happy-cpu.pt``,
 ``body-weight-gender-cpu.pt``, ``arms-raised-cpu.pt``) the demo generates the weight, happy
 and raised-arms sweeps and the weight x gender plane: OBJ meshes, ``grid.png`` and
 ``latents.json`` under ``out/demo/``. Until they are trained, it runs the geometry core on
-the built-in anny bodies instead: each template's multi-chart tensor, a picture of the charts and the mesh ->
-charts -> mesh round-trip report (errors in mm).
+the built-in anny bodies instead: each template's multi-chart tensor, a picture of the charts
+and the mesh -> charts -> mesh round-trip report (errors in mm).
 
 ``make demo-train`` (``python -m rank3dgan.demo --train``) prepares anny-body-lite data, trains
 the ``cpu-body`` preset from scratch (about 40 min on 2 cores) and generates from it.

@@ -253,6 +253,14 @@ def evaluate(
         for s in range(0, len(real_holdout), cfg.batch)
     ])  # fmt: skip
     report["reconstruction_mm"] = float(np.linalg.norm(recon - real_holdout, axis=-1).mean() * MM)
+    enc_only = np.concatenate([
+        model.meshes(*model.encode(
+            torch.from_numpy(real_holdout[s : s + cfg.batch]), refine_steps=0)).cpu().numpy()
+        for s in range(0, len(real_holdout), cfg.batch)
+    ])  # fmt: skip
+    report["reconstruction_encoder_only_mm"] = float(
+        np.linalg.norm(enc_only - real_holdout, axis=-1).mean() * MM
+    )
     report["pipeline_roundtrip_mm"] = float(
         np.linalg.norm(pipe_holdout - real_holdout, axis=-1).mean() * MM
     )

@@ -146,6 +146,9 @@ class TrainedModel:
     calibration: SliderCalibration | None = None
     """The slider map from the user's r to G's (applied when ``config.calibrate``; None: r
     goes to G as it is)."""
+    refine_steps: int = 100
+    """Adam steps that refine E's (z, r) of a real mesh by minimising ||G(z, r) - x||^2 over
+    the vertices (GAN inversion from E's estimate; 0 keeps E's answer)."""
 
     @property
     def latent_dim(self) -> int:
@@ -205,11 +208,40 @@ class TrainedModel:
         return self.normalizer.normalize(sample_charts(self.sampling, verts, self.chart_size))
 
     @torch.no_grad()
-    def encode(self, verts: Tensor) -> tuple[Tensor, Tensor]:
-        """E of meshes in correspondence with the template: (B, V, 3) -> z (B, latent_dim),
-        r (B, A) on the user's scale (not clipped)."""
+    def encode(self, verts: Tensor, refine_steps: int | None = None) -> tuple[Tensor, Tensor]:
+        """(z, r) of meshes in correspondence with the template: (B, V, 3) -> z (B, latent_dim),
+        r (B, A) on the user's scale (not clipped).
+
+        E gives the first estimate; ``refine_steps`` (default: the field) Adam steps then
+        minimise the mean squared vertex error of G(z, r) against the mesh.
+        """
+        verts = torch.as_tensor(verts, dtype=torch.float32, device=self.device)
+        if verts.dim() == 2:
+            verts = verts[None]
         z, r = self.encoder(*self.charts(verts))
+        steps = self.refine_steps if refine_steps is None else refine_steps
+        if steps > 0:
+            z, r = self._refine(verts, z, r, steps)
         return z, (r if self.calibration is None else self.calibration.to_user(r))
+
+    def _refine(self, verts: Tensor, z: Tensor, r: Tensor, steps: int) -> tuple[Tensor, Tensor]:
+        """Adam on (z, r) (G's own r) for ||G(z, r) - verts||^2, G frozen."""
+        z, r = z.clone().requires_grad_(True), r.clone().requires_grad_(True)
+        opt = torch.optim.Adam([z, r], lr=0.05)
+        with torch.enable_grad():
+            for _ in range(steps):
+                out = self.generator(z, r)
+                if out.verts is not None:
+                    mesh = out.verts
+                else:
+                    charts = self.normalizer.denormalize(out.charts, out.log_scale)
+                    mesh = lift_charts(self.lift, charts)
+                # A weak Gaussian prior keeps z where G was trained.
+                loss = ((mesh - verts) ** 2).sum(-1).mean() + 1e-6 * (z**2).mean()
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+        return z.detach(), r.detach()
 
     @torch.no_grad()
     def rank(self, verts: Tensor) -> Tensor:

@@ -37,7 +37,8 @@ def test_edit_writes_reconstruction_and_two_sweeps(
     reconstruction = tiny_model.model.reconstruct(verts_in)
     assert np.array_equal(result.verts[0], reconstruction.numpy()[0])
     back, _ = read_mesh(out / "reconstruction.obj")
-    assert np.array_equal(back.astype(np.float32), result.verts[0])
+    # OBJ keeps 17 decimals: exact up to 1e-17 m (x = 1e-18 on the mirror plane reads as 0).
+    np.testing.assert_allclose(back.astype(np.float32), result.verts[0], rtol=0, atol=1e-16)
     assert record["grid"]["cells"][0] == "input" and record["grid"]["rows"] == 2
     _, _, again = regenerate(out / "latents.json")  # edit outputs regenerate too
     assert np.array_equal(again, result.verts)

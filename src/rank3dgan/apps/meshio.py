@@ -10,6 +10,7 @@ layer stores them (DESIGN.md §3); GLB is not rotated to glTF's Y up, so it load
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import shutil
 import tempfile
@@ -27,7 +28,6 @@ INPUT_SUFFIXES = (".obj", ".ply", ".off", ".glb")
 """Formats an input mesh may have."""
 UNITS = {"m": 1.0, "dm": 0.1, "cm": 0.01, "mm": 0.001}
 """Length units of input meshes, as multipliers to metres."""
-OBJ_DIGITS = 17
 
 
 def check_format(fmt: str) -> str:
@@ -58,16 +58,13 @@ def mesh_bytes(verts: np.ndarray, faces: np.ndarray, fmt: str) -> bytes:
     verts = np.asarray(verts, dtype=np.float32)
     mesh = trimesh.Trimesh(vertices=verts, faces=np.asarray(faces, np.int64), process=False)
     if fmt == "obj":
-        from trimesh.exchange.obj import export_obj
-
-        text = export_obj(
-            mesh,
-            include_normals=False,
-            include_color=False,
-            include_texture=False,
-            digits=OBJ_DIGITS,
-        )
-        return text.encode()
+        # 9 significant digits round-trip every float32 exactly, also the tiny coordinates
+        # (1e-18 m on a mirror plane) that fixed decimals would round to 0.
+        out = io.StringIO()
+        out.write("# rank3dgan\n")
+        np.savetxt(out, verts, fmt="v %.9g %.9g %.9g")
+        np.savetxt(out, np.asarray(faces, np.int64) + 1, fmt="f %d %d %d")
+        return out.getvalue().encode()
     if fmt == "ply":
         from trimesh.exchange.ply import export_ply
 

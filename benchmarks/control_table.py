@@ -36,9 +36,8 @@ COLUMNS = (
 )
 
 
-def row_of(report: dict, label: str, command: str, calibrated: bool) -> dict:
-    """The ablation row of one evaluation report (first ranked attribute)."""
-    name = report["attributes"][0]
+def row_of(report: dict, label: str, command: str, calibrated: bool, name: str) -> dict:
+    """The ablation row of one ranked attribute of an evaluation report."""
     c = report["control"][name]
     leaks = c.get("leakage", {})
     worst = max(leaks.items(), key=lambda kv: kv[1]["leakage"], default=(None, {}))
@@ -129,11 +128,12 @@ def main() -> None:
 
             report = evaluate(args.checkpoint, args.data, fcn=args.fcn, out_dir=args.out,
                               calibrated=not args.no_calibration)  # fmt: skip
-        row = row_of(report, args.label, args.command, not args.no_calibration)
-        row["eval_seconds"] = report["seconds"]["total"]
-        with open(store, "a") as f:
-            f.write(json.dumps(row) + "\n")
-        print(json.dumps(row))
+        for name in report["attributes"]:
+            row = row_of(report, args.label, args.command, not args.no_calibration, name)
+            row["eval_seconds"] = report["seconds"]["total"]
+            with open(store, "a") as f:
+                f.write(json.dumps(row) + "\n")
+            print(json.dumps(row))
     rows = [json.loads(x) for x in store.read_text().splitlines()] if store.exists() else []
     write_table(rows)
 

@@ -216,7 +216,9 @@ def check_correspondence(
             f"the vertices are not in the template's order; {expected}"
         )
     offset = float(np.linalg.norm(centre - centre_t))
-    if offset > size_t:
+    # Real anny faces sit up to 1.4 template radii from the template's centre (the head moves
+    # with body height); a re-centred mesh is a metre or more away.
+    if offset > 1.5 * size_t:
         raise MeshError(
             f"{name}: its centre is {offset:.3g} m from the template's (RMS radius {size_t:.3g} "
             "m); meshes must be in the template frame (anny's rest pose, Z up, metres), as "

@@ -1,0 +1,86 @@
+"""Model-card numbers of the shipped models, from their evaluation reports.
+
+Reads ``models/reports/<name>/results.json`` (written by ``rank3dgan evaluate --out``) and
+writes ``models/cards.json``: per model, its source and attributes and, per slider, the
+measured effect, leakage and nearest-real ratio, which ``tests/apps/test_shipped.py`` checks
+the shipped file against with independent measures. Prints one markdown table row per slider
+(the README's table) and the JSON.
+
+    python benchmarks/model_cards.py
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = {  # name -> (prepare source, source options)
+    "body-weight-cpu.pt": ("anny-body-lite", None),
+    "face-happy-cpu.pt": ("anny-face", None),
+    "body-weight-gender-cpu.pt": ("anny-body-lite", None),
+    "arms-raised-cpu.pt": ("anny-arms", {"lite": True}),
+}
+LEAK_MEASURES = {"anny-face": ("height", "width", "depth")}
+"""Leakage the cards bound, per source (default: height and overall size)."""
+
+
+def card(name: str, source: str, options: dict | None, report: dict) -> tuple[dict, list[str]]:
+    measures = LEAK_MEASURES.get(source, ("height", "size"))
+    sliders, rows = {}, []
+    for attribute in report["attributes"]:
+        c = report["control"][attribute]
+        leak = {m: c["leakage"][m]["leakage"] for m in measures if m in c["leakage"]}
+        sliders[attribute] = {
+            "measure": c["effect_measure"],
+            "effect_sd": round(c["effect_sd"], 3),
+            "leakage": {m: round(v, 3) for m, v in leak.items()},
+            # What the test allows on a 300-mesh re-measurement: the card's value + 0.1.
+            "leakage_at_most": {m: round(v + 0.1, 3) for m, v in leak.items()},
+            "sweep_ratio": round(c["sweep_nearest_real_ratio"], 3),
+            "sweep_ratio_at_most": round(c["sweep_nearest_real_ratio"] + 0.5, 3),
+            "ends_inside": c["ends"]["inside"],
+        }
+        leak_text = ", ".join(f"{m} {v:.2f}" for m, v in leak.items())
+        rows.append(
+            f"| {name.removesuffix('.pt')} | {attribute} | {c['effect_sd']:+.2f} SD of "
+            f"{c['effect_measure']} | {leak_text} | {c['sweep_nearest_real_ratio']:.2f}× / "
+            f"{report['nearest_real']['ratio']:.2f}× | {report['cov']:.2f} / "
+            f"{report['one_nna']:.2f} | {report['ranking_accuracy'][attribute]['accuracy']:.3f} | "
+            f"{report['reconstruction_mm']:.1f} mm | {report['mean_fid_matched']:.3f} "
+            f"({report['mean_fid_real_floor']:.3f}) |"
+        )
+    entry = {
+        "source": source,
+        "source_options": options,
+        "attributes": report["attributes"],
+        "step": report["step"],
+        "sliders": sliders,
+        "cov": round(report["cov"], 3),
+        "one_nna": round(report["one_nna"], 3),
+        "nearest_real_ratio": round(report["nearest_real"]["ratio"], 3),
+        "reconstruction_mm": round(report["reconstruction_mm"], 2),
+        "mean_fid": round(report["mean_fid_matched"], 4),
+        "calibration": report.get("calibration"),
+    }
+    return entry, rows
+
+
+def main() -> None:
+    cards, rows = {}, []
+    for name, (source, options) in MODELS.items():
+        path = ROOT / "models" / "reports" / name.removesuffix(".pt") / "results.json"
+        if not path.is_file():
+            continue
+        entry, lines = card(name, source, options, json.loads(path.read_text()))
+        cards[name] = entry
+        rows += lines
+    (ROOT / "models" / "cards.json").write_text(json.dumps(cards, indent=1) + "\n")
+    print("| model | slider | effect | leakage | nearest real sweep / random | COV / 1-NNA | "
+          "rank acc | G(E(x)) | mean-FID (floor) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
+    print("\n".join(rows))
+
+
+if __name__ == "__main__":
+    main()

@@ -101,6 +101,9 @@ def write_table(rows: list[dict]) -> Path:
         lines += ["", "Commands:", ""]
         lines += [f"- {row['label']}: `{row['command']}`" for row in group]
         lines.append("")
+    notes = RESULTS / "control_notes.md"  # hand-written reading of the table, if any
+    if notes.is_file():
+        lines += ["", notes.read_text()]
     path = RESULTS / "control.md"
     path.write_text("\n".join(lines))
     return path

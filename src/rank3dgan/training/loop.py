@@ -276,8 +276,9 @@ def train(
             print(f"note: checkpoint had {len(rng)} processes, now {world}; RNG reseeded")
     total = resolved["total_steps"]
     steps_per_epoch = resolved["steps_per_epoch"]
-    if encoder_step and step < total:
-        encoder_step = 0  # the GAN goes on, so the encoder is retrained afterwards
+    if step < total:  # the GAN goes on: the slider is recalibrated, the encoder retrained
+        calibration = calibration_record = None
+        encoder_step = 0
     b_local = config.batch_size // world
     p_local = config.pair_batch_size // world if num_attr else 0
 

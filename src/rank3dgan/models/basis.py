@@ -17,6 +17,7 @@ from torch import Tensor, nn
 
 from rank3dgan.geometry.torch_ops import sample_charts
 from rank3dgan.models.config import GeneratorConfig
+from rank3dgan.models.generator import GeneratorOutput, checked_inputs
 
 
 @dataclass
@@ -156,16 +157,7 @@ class BasisGenerator(nn.Module):
         Returns:
             GeneratorOutput with charts (B, K_c, 3, n, n), log_scale None, verts (B, V, 3).
         """
-        from rank3dgan.models.generator import GeneratorOutput
-
-        cfg = self.config
-        if r is None:
-            r = z.new_zeros(z.shape[0], 0)
-        if z.shape[-1] != cfg.latent_dim or r.shape[-1] != cfg.num_attributes:
-            raise ValueError(
-                f"expected z (B, {cfg.latent_dim}) and r (B, {cfg.num_attributes}), got "
-                f"{tuple(z.shape)} and {tuple(r.shape)}"
-            )
+        r = checked_inputs(self.config, z, r)
         c = self.mlp(torch.cat((z, r), dim=1))  # (B, K) whitened coefficients
         charts = (c @ self.chart_basis).reshape(-1, *self.chart_mean.shape) + self.chart_mean
         verts = self.mesh_mean + torch.einsum("bk,kvc->bvc", c, self.mesh_basis)

@@ -35,6 +35,18 @@ class GeneratorOutput(NamedTuple):
     (the mesh comes from the charts through the lift)."""
 
 
+def checked_inputs(config: GeneratorConfig, z: Tensor, r: Tensor | None) -> Tensor:
+    """r of G(z, r), checked against z (B, latent_dim): (B, A), zeros (B, 0) for None."""
+    if r is None:
+        r = z.new_zeros(z.shape[0], 0)
+    if z.shape[-1] != config.latent_dim or r.shape[-1] != config.num_attributes:
+        raise ValueError(
+            f"expected z (B, {config.latent_dim}) and r (B, {config.num_attributes}), got "
+            f"{tuple(z.shape)} and {tuple(r.shape)}"
+        )
+    return r
+
+
 def _conv_relu(in_channels: int, out_channels: int) -> list[nn.Module]:
     return [circular_conv(in_channels, out_channels), nn.ReLU()]
 
@@ -123,13 +135,7 @@ class Generator(nn.Module):
             charts (B, K, 3, n, n) and log_scale (B, K) or None.
         """
         cfg = self.config
-        if r is None:
-            r = z.new_zeros(z.shape[0], 0)
-        if z.shape[-1] != cfg.latent_dim or r.shape[-1] != cfg.num_attributes:
-            raise ValueError(
-                f"expected z (B, {cfg.latent_dim}) and r (B, {cfg.num_attributes}), got "
-                f"{tuple(z.shape)} and {tuple(r.shape)}"
-            )
+        r = checked_inputs(cfg, z, r)
         h = torch.relu(self.linear(torch.cat((z, r), dim=1)))  # (B, 16 w0)
         h = self.base(h.reshape(-1, cfg.widths[0], 4, 4))  # (B, w0, 4, 4)
         log_scale = None

@@ -532,8 +532,9 @@ def _control(model, ds, cfg, ridge, names, real, ridge_trusted_ref) -> dict | No
     return out
 
 
-RELATED = {"volume": ("mass", "bmi")}
-"""Measures that are functions of a target measure, so not leakage (mass = 980 volume)."""
+RELATED = {"volume": ("mass", "bmi"), "arm_angle": ("ridge raise.L", "ridge raise.R")}
+"""Measures that are functions of a target measure, so not leakage (mass = 980 volume; the
+raised-arms angle is made of anny's two arm-raise parameters)."""
 _PLOTTED = ("height", "volume", "width", "size")
 
 

@@ -48,7 +48,7 @@ class TrainConfig:
     mlp_widths: tuple[int, ...] = (256, 256)
     """Hidden widths of the basis generator's MLP (generator_output basis:K)."""
     calibrate: bool = False
-    """Map the user's r in [-1, 1] onto the range of r where the mean rank score of G(z, r)
+    """Map the user's r in [-1, 1] onto the range of r where the median rank score of G(z, r)
     lies between the real training meshes' 2nd and 98th percentile scores (fitted after the
     GAN phase, stored in the checkpoint, applied by generate, edit, evaluate and the viewer),
     so that the slider spans the data's range and no further."""

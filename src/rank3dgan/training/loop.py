@@ -469,7 +469,7 @@ def train(
         spread = {f"ddp/replica_spread/{name}": distributed.replica_spread(net, proc)
                   for name, net in (("generator", G), ("critic", D))}  # fmt: skip
         log.record(step, spread)
-    if num_attr and calibration is None and proc.main:
+    if config.calibrate and num_attr and calibration is None and proc.main:
         t0 = time.perf_counter()
         calibration, calibration_record = calibrate(
             lambda z, r: D(*critic_inputs(G_ema(z, r))).rank, D, data, norm, model_cfg, config

@@ -142,9 +142,10 @@ def write_report(report: dict, out_dir: str | os.PathLike, model: Any, ds: Any, 
     ]
     for key, row in clean["targets"].items():
         op = "≥" if row["higher_is_better"] else "≤"
-        lines.append(
-            f"| {key} | {_fmt(row['value'])} | {op} {row['target']} | {_fmt(row['met'])} |"
-        )
+        target = f"{op} {row['target']}"
+        if isinstance(row["target"], bool):
+            target = _fmt(row["target"])  # a yes/no target (the sweep's ends inside the data)
+        lines.append(f"| {key} | {_fmt(row['value'])} | {target} | {_fmt(row['met'])} |")
     if clean.get("secondary"):
         lines += ["", "Secondary rows (not evidence of control on their own):", "",
                   "| metric | value | target | met |", "|---|---|---|---|"]  # fmt: skip

@@ -157,6 +157,9 @@ def _cmd_prepare(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     from rank3dgan.training import parse_overrides, train
 
+    overrides = parse_overrides(args.set or [])
+    if args.encoder_steps is not None:
+        overrides["encoder_steps"] = args.encoder_steps
     path = train(
         args.preset,
         args.data,
@@ -164,7 +167,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         steps=args.steps,
         device=args.device,
         resume=args.resume,
-        overrides=parse_overrides(args.set or []),
+        overrides=overrides,
         dry_run=args.dry_run,
     )
     if not args.dry_run:
@@ -190,6 +193,11 @@ def _add_train_parser(sub: argparse._SubParsersAction) -> None:
     train.add_argument("--data", help="dataset directory (required unless --dry-run)")
     train.add_argument("--out", default="run", help="run directory (default ./run)")
     train.add_argument("--steps", type=int, help="GAN steps (default: the preset's)")
+    train.add_argument(
+        "--encoder-steps",
+        type=int,
+        help="encoder steps after the GAN (default: the preset's; 0 skips the encoder)",
+    )
     train.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
     train.add_argument(
         "--resume", action="store_true", help="continue OUT/checkpoint-last.pt exactly"

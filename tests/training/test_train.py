@@ -313,3 +313,18 @@ def test_two_gloo_processes_train_together(datasets, tmp_path):
     assert len(spread) == 1
     assert spread[0]["ddp/replica_spread/generator"] == 0.0
     assert spread[0]["ddp/replica_spread/critic"] == 0.0
+
+
+def test_encoder_steps_flag_and_basis_clamp_show_in_the_dry_run(datasets, tmp_path, capsys):
+    """`--encoder-steps` sets the encoder phase; cpu-body's basis:64 is clamped to what 36
+    training meshes span, and the dry run says so."""
+    args = ["train", "--preset", "cpu-body", "--data", str(datasets["lite"]),
+            "--out", str(tmp_path / "r"), "--dry-run", "--encoder-steps", "0"]  # fmt: skip
+    code = cli_main(args)
+    assert code == 0
+    resolved = json.loads(capsys.readouterr().out)
+    train_meshes = resolved["dataset"]["train_meshes"]
+    assert resolved["config"]["encoder_steps"] == 0
+    assert resolved["config"]["generator_output"] == f"basis:{train_meshes - 1}"
+    assert resolved["model_config"]["generator"]["basis_size"] == train_meshes - 1
+    assert any("basis:64" in note for note in resolved["notes"])

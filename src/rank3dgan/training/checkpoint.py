@@ -192,7 +192,9 @@ class TrainedModel:
             z: (B, latent_dim).
             r: (B, A), or one number for every sample and attribute (None: 0).
         """
-        return self.generate_both(z, r)[0]
+        z = z.to(self.device)
+        out = self.generator(z, self._r(z, r))
+        return self.normalizer.denormalize(out.charts, out.log_scale)
 
     @torch.no_grad()
     def meshes(self, z: Tensor, r: Tensor | float | None = None) -> Tensor:

@@ -626,6 +626,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_apps_parsers(sub)
     _add_evaluation_parsers(sub)
     _add_viewer_parser(sub)
+    from rank3dgan.cli_baseline import add_baseline_parser
+
+    add_baseline_parser(sub)
     return parser
 
 

@@ -41,7 +41,7 @@ def test_edit_writes_reconstruction_and_two_sweeps(
     np.testing.assert_allclose(back.astype(np.float32), result.verts[0], rtol=0, atol=1e-16)
     assert record["grid"]["cells"][0] == "input" and record["grid"]["rows"] == 2
     _, _, again = regenerate(out / "latents.json")  # edit outputs regenerate too
-    assert np.array_equal(again, result.verts)
+    assert np.array_equal(np.stack([v for v, _ in again]), result.verts)
 
 
 def test_edit_to_a_value_writes_one_mesh(tiny_checkpoint, tiny_model, real_meshes, tmp_path):

@@ -114,8 +114,8 @@ def test_latents_regenerate_the_same_meshes_bit_for_bit(tiny_checkpoint, tmp_pat
         size=64,
     )
     _CACHE.clear()  # a freshly loaded checkpoint, as in a new process
-    _, record, verts = regenerate(first.latents)
-    assert np.array_equal(verts, first.verts)
+    _, record, meshes = regenerate(first.latents)
+    assert np.array_equal(np.stack([v for v, _ in meshes]), first.verts)
     z, r = latents_tensors(record, 8)
     assert z.shape == (8, 8) and r.shape == (8, 2)
     again = regenerate_to(first.latents, tmp_path / "again", size=64)

@@ -89,6 +89,7 @@ def edit(
     if single_file:
         check_writable_file(out)
     loaded = load_model(checkpoint, device)
+    loaded.require_correspondence("edit")
     column = loaded.default_attribute(attribute)
     name = loaded.attribute_names[column]
     verts_in = read_input_mesh(loaded, mesh, units)
@@ -145,8 +146,9 @@ def edit(
         {"z_index": [0] * len(stems), "input": str(mesh), **info},
     )
     with staged_dir(out, overwrite) as stage:
+        meshes = [(v, loaded.model.faces) for v in verts]
         files, drawn = write_output(
-            stage, loaded, verts, stems, fmt, grid, record, {"input": verts_in}, size
+            stage, loaded, meshes, stems, fmt, grid, record, {"input": verts_in}, size
         )
     return GenerateResult.folder(out, files, drawn, verts, info)
 
@@ -177,6 +179,7 @@ def transfer(
         raise ValueError(f"{out}: end the output name with .obj, .ply or .glb (or pass --format)")
     check_writable_file(out)
     loaded = load_model(checkpoint, device)
+    loaded.require_correspondence("transfer")
     column = loaded.default_attribute(attribute)
     name = loaded.attribute_names[column]
     _, r_ref = encode(loaded, read_input_mesh(loaded, reference, units))

@@ -47,7 +47,8 @@ class GenerateResult:
     latents: Path | None = None
     """latents.json."""
     verts: np.ndarray | None = None
-    """(M, V, 3) float32 metres, the meshes written."""
+    """(M, V, 3) float32 metres, the meshes written (None for a model whose meshes have their
+    own topology)."""
     info: dict[str, Any] = field(default_factory=dict)
     """Command-specific numbers (e.g. edit's encoded r)."""
 
@@ -159,7 +160,7 @@ def sweep_plan(
 def write_output(
     stage: Path,
     loaded: LoadedModel,
-    verts: np.ndarray,
+    meshes: Sequence[tuple[np.ndarray, np.ndarray]],
     stems: Sequence[str],
     fmt: str,
     grid: dict[str, Any] | None,
@@ -170,27 +171,32 @@ def write_output(
     """Write meshes, grid.png and latents.json into the staging folder.
 
     Args:
-        verts: (M, V, 3) generated meshes.
+        meshes: M generated meshes, each (verts (V, 3), faces (F, 3)).
         grid: ``{"rows", "cols", "cells", "labels"}``; a cell is a mesh index or a key of
-            ``extra_meshes`` (e.g. the input mesh of edit).
+            ``extra_meshes`` (e.g. the input mesh of edit, on the model's faces).
         record: latents.json content (its ``meshes[m]["file"]`` are set here).
     """
     from rank3dgan.apps.render import render_grid, save_png
 
-    faces = loaded.model.faces
     files = [f"{stem}.{fmt}" for stem in stems]
-    for name, v in zip(files, verts, strict=True):
-        write_mesh(v, faces, stage / name, fmt)
+    for name, (v, f) in zip(files, meshes, strict=True):
+        write_mesh(v, f, stage / name, fmt)
     for entry, name in zip(record["meshes"], files, strict=True):
         entry["file"] = name
     drawn = False
     if grid is not None:
         extra = dict(extra_meshes or {})
-        cells = [verts[c] if isinstance(c, int) else extra[c] for c in grid["cells"]]
+        faces = getattr(loaded.model, "faces", None)
+        cells = [meshes[c] if isinstance(c, int) else (extra[c], faces) for c in grid["cells"]]
         if len(cells) > 64:  # keep a large picture's size reasonable
             size = min(size, 96)
         image = render_grid(
-            cells, faces, rows=grid["rows"], cols=grid["cols"], labels=grid["labels"], size=size
+            [v for v, _ in cells],
+            [f for _, f in cells],
+            rows=grid["rows"],
+            cols=grid["cols"],
+            labels=grid["labels"],
+            size=size,
         )
         save_png(image, stage / "grid.png")
         drawn = True
@@ -258,7 +264,7 @@ def generate(
     )
     with staged_dir(out, overwrite) as stage:
         z = loaded.model.sample_latents(count, seed=seed)  # (N, latent_dim)
-        verts = loaded.meshes(z[z_index], r.to(z.device))  # (M, V, 3)
+        meshes = loaded.mesh_list(z[z_index], r.to(z.device))
         record = latents_record(
             loaded,
             "generate",
@@ -277,8 +283,13 @@ def generate(
             },
         )
         grid = {"rows": rows, "cols": cols, "cells": list(range(len(stems))), "labels": labels}
-        files, drawn = write_output(stage, loaded, verts, stems, fmt, grid, record, size=size)
-    return GenerateResult.folder(out, files, drawn, verts)
+        files, drawn = write_output(stage, loaded, meshes, stems, fmt, grid, record, size=size)
+    return GenerateResult.folder(out, files, drawn, _stacked(meshes, loaded))
+
+
+def _stacked(meshes: Sequence[tuple[np.ndarray, np.ndarray]], loaded: LoadedModel):  # noqa: ANN202
+    """(M, V, 3) of meshes on the template's faces; None for a model of its own topology."""
+    return np.stack([v for v, _ in meshes]) if loaded.fixed_topology and meshes else None
 
 
 def regenerate_to(
@@ -296,7 +307,7 @@ def regenerate_to(
     latents.json, and grid.png when every cell of the recorded grid is a generated mesh (an
     edit's grid shows its input mesh, which latents.json does not hold).
     """
-    loaded, record, verts = regenerate(latents, checkpoint, device)
+    loaded, record, meshes = regenerate(latents, checkpoint, device)
     fmt = check_format(fmt or record.get("mesh_format", "obj"))
     stems = [Path(m["file"]).stem for m in record["meshes"]]
     grid = record.get("grid")
@@ -304,5 +315,5 @@ def regenerate_to(
         grid = None
     record = dict(record, mesh_format=fmt, checkpoint=str(loaded.path))
     with staged_dir(out, overwrite) as stage:
-        files, drawn = write_output(stage, loaded, verts, stems, fmt, grid, record, size=size)
-    return GenerateResult.folder(out, files, drawn, verts)
+        files, drawn = write_output(stage, loaded, meshes, stems, fmt, grid, record, size=size)
+    return GenerateResult.folder(out, files, drawn, _stacked(meshes, loaded))

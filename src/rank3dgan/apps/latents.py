@@ -45,7 +45,7 @@ class LoadedModel:
     """A checkpoint loaded for the applications."""
 
     model: Any
-    """The ``rank3dgan.training.TrainedModel``."""
+    """The ``rank3dgan.training.TrainedModel`` or a ``rank3dgan.baselines`` model."""
     path: Path
     """Checkpoint file."""
     sha256: str
@@ -79,6 +79,31 @@ class LoadedModel:
             )
         return 0
 
+    @property
+    def fixed_topology(self) -> bool:
+        """Whether every mesh has the model's template faces (Rank3DGAN, linear baseline)."""
+        return bool(getattr(self.model, "fixed_topology", True))
+
+    def require_correspondence(self, what: str) -> None:
+        """Refuse a model whose meshes have their own topology, for a command that needs the
+        template correspondence.
+
+        Raises:
+            ValueError: the model is a voxel or AtlasNet baseline.
+        """
+        if not self.fixed_topology:
+            raise ValueError(
+                f"{self.path}: a {self.model.kind} baseline makes meshes of their own topology,"
+                f" and {what} needs meshes on the template's faces (a Rank3DGAN or linear"
+                " model); use generate or evaluate with this checkpoint"
+            )
+
+    def mesh_list(self, z: torch.Tensor, r: torch.Tensor) -> list[tuple[np.ndarray, np.ndarray]]:
+        """G(z, r) as (verts (V_m, 3) float32, faces (F_m, 3)) per code, one pass per mesh."""
+        if self.fixed_topology:
+            return [(v, self.model.faces) for v in self.meshes(z, r)]
+        return [self.model.mesh_list(z[i : i + 1], r[i : i + 1])[0] for i in range(len(z))]
+
     def meshes(self, z: torch.Tensor, r: torch.Tensor) -> np.ndarray:
         """G(z, r) lifted to meshes, one forward pass per mesh (see the module docstring).
 
@@ -96,11 +121,13 @@ class LoadedModel:
 
 
 def load_model(path: str | os.PathLike, device: str = "cpu") -> LoadedModel:
-    """Load a checkpoint for generate / edit / transfer.
+    """Load a checkpoint (``rank3dgan train`` or ``rank3dgan baseline train``) for generate /
+    edit / transfer.
 
     Raises:
         TrainingError (a ValueError): missing, unreadable or foreign file.
     """
+    from rank3dgan.baselines import is_baseline, load_baseline
     from rank3dgan.training import load_checkpoint
 
     path = Path(path)
@@ -109,7 +136,7 @@ def load_model(path: str | os.PathLike, device: str = "cpu") -> LoadedModel:
     digest = file_sha256(path)
     key = (str(path.resolve()), digest, str(device))
     if key not in _CACHE:  # rebuilding W and L costs ~0.5 s; reuse it for the same file bytes
-        model = load_checkpoint(path, device)
+        model = load_baseline(path, device) if is_baseline(path) else load_checkpoint(path, device)
         _CACHE.clear()
         _CACHE[key] = model
     return LoadedModel(model=_CACHE[key], path=path, sha256=digest)
@@ -239,7 +266,7 @@ def resolve_checkpoint(record: dict[str, Any], latents_path: Path, checkpoint: s
 
 def regenerate(
     latents: str | os.PathLike, checkpoint: str | os.PathLike | None = None, device: str = "cpu"
-) -> tuple[LoadedModel, dict[str, Any], np.ndarray]:
+) -> tuple[LoadedModel, dict[str, Any], list[tuple[np.ndarray, np.ndarray]]]:
     """Regenerate the meshes of a latents.json (bit for bit on the same CPU torch build).
 
     Args:
@@ -247,7 +274,8 @@ def regenerate(
         checkpoint: the checkpoint; None uses the recorded path.
 
     Returns:
-        ``(model, record, verts)`` with verts (M, V, 3) float32 metres, in the record's order.
+        ``(model, record, meshes)``: M (verts (V, 3) float32 metres, faces) in the record's
+        order.
 
     Raises:
         LatentsError: bad file, or the checkpoint's SHA-256 differs from the recorded one.
@@ -264,4 +292,5 @@ def regenerate(
     if list(record["attribute_names"]) != list(loaded.attribute_names):
         raise LatentsError(f"{latents}: attributes do not match {loaded.path}")
     z, r = latents_tensors(record, loaded.model.latent_dim)
-    return loaded, record, loaded.meshes(z.to(loaded.model.device), r.to(loaded.model.device))
+    dev = loaded.model.device
+    return loaded, record, loaded.mesh_list(z.to(dev), r.to(dev))

@@ -408,8 +408,8 @@ def render_grid(
     filled row by row and separated by 1-pixel grey lines; each label sits above its cell.
 
     Args:
-        meshes: (M, V, 3) array or a list of M (V, 3) vertex arrays sharing ``faces``.
-        faces: (F, 3) vertex indices.
+        meshes: (M, V, 3) array or a list of M (V_m, 3) vertex arrays.
+        faces: (F, 3) vertex indices shared by every mesh, or a list of M (F_m, 3) arrays.
         rows: grid rows; ``None`` derives it from ``cols`` (one row if both are ``None``).
         cols: grid columns; ``None`` derives it from ``rows``.
         labels: M short strings such as ``"weight=-1.00"``, or ``None`` for no labels.
@@ -439,7 +439,10 @@ def render_grid(
         raise ValueError(f"a {rows} x {cols} grid cannot hold {count} meshes")
     if labels is not None and len(labels) != count:
         raise ValueError(f"labels must hold one string per mesh ({count}), got {len(labels)}")
-    bounds = mesh_bounds(mesh_list)  # one camera for the whole grid
+    faces_of = list(faces) if isinstance(faces, list | tuple) else [faces] * count
+    if len(faces_of) != count:
+        raise ValueError(f"faces must be one array or one per mesh ({count}), got {len(faces_of)}")
+    bounds = mesh_bounds([v for v in mesh_list if len(v)])  # one camera for the whole grid
     views = (views,) if isinstance(views, str) else tuple(views)
     cell_w = size * len(views)
     font_px = max(10, min(16, size // 12))
@@ -451,11 +454,13 @@ def render_grid(
         canvas[r * (strip + size + 1) - 1, :] = 200
     for c in range(1, cols):
         canvas[:, c * (cell_w + 1) - 1] = 200
-    for index, verts in enumerate(mesh_list):
+    for index, (verts, mesh_faces) in enumerate(zip(mesh_list, faces_of, strict=True)):
+        if len(verts) == 0 or len(mesh_faces) == 0:  # an empty mesh leaves its cell blank
+            continue
         r, c = divmod(index, cols)
         top, left = r * (strip + size + 1) + strip, c * (cell_w + 1)
         canvas[top : top + size, left : left + cell_w] = render_views(
-            verts, faces, views, size, up_axis, front_axis, bounds, style
+            verts, mesh_faces, views, size, up_axis, front_axis, bounds, style
         )
     if labels is None:
         return canvas

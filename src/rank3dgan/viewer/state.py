@@ -53,7 +53,9 @@ def load_viewer_model(checkpoint: str | os.PathLike, device: str = "cpu") -> Loa
             rank3dgan checkpoint whose networks cannot be rebuilt (``ViewerError``).
     """
     try:
-        return load_model(checkpoint, device)
+        loaded = load_model(checkpoint, device)
+        loaded.require_correspondence("the viewer")
+        return loaded
     except (ValueError, OSError):
         raise
     except Exception as exc:  # a missing entry's KeyError, load_state_dict's RuntimeError, ...

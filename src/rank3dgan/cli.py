@@ -385,7 +385,17 @@ def _add_apps_parsers(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from rank3dgan.baselines import is_baseline
     from rank3dgan.evaluation import evaluate
+
+    if is_baseline(args.checkpoint):  # mesh-level measures: no charts, FCN or encoder
+        from rank3dgan.evaluation.systems import evaluate_baseline, summary_lines
+
+        report = evaluate_baseline(
+            args.checkpoint, args.data, args.out, args.device, n_samples=args.samples
+        )
+        print(json.dumps(report) if args.json else "\n".join(summary_lines(report)))
+        return 0
 
     report = evaluate(
         args.checkpoint,

@@ -69,7 +69,7 @@ def add_baseline_parser(sub: argparse._SubParsersAction) -> None:
         " (voxel); cpu-atlasnet, paper-atlasnet (atlasnet); the first of each kind is its"
         " default",
     )
-    tr.add_argument("--kind", required=True, choices=KINDS, help="which system")
+    tr.add_argument("--kind", required=True, help=f"which system: {', '.join(KINDS)}")
     tr.add_argument("--data", help="dataset directory (required unless --dry-run)")
     tr.add_argument("--out", default="run-baseline", help="run directory")
     tr.add_argument("--preset", metavar="NAME", help="preset (default: the kind's first)")

@@ -62,7 +62,11 @@ class VoxelConfig:
 
 
 PRESETS = {
-    "cpu-voxel": VoxelConfig(resolution=32, widths=(128, 64, 32), steps=800, batch_size=32),
+    # ~2 s per step on one busy CPU thread (3D convolutions and the gradient penalty's double
+    # backward dominate): 600 steps in about 20 minutes.
+    "cpu-voxel": VoxelConfig(
+        resolution=32, widths=(64, 32, 16), steps=600, batch_size=16, critic_steps=1, lr=2e-4
+    ),
     "paper-voxel64": VoxelConfig(
         resolution=64, widths=(512, 256, 128, 64), steps=20000, batch_size=64, critic_steps=5
     ),
@@ -158,6 +162,11 @@ def train_voxel(
         The checkpoint state (G, D, the grid box) and the record (seconds, steps, losses,
         held-out pair accuracy of D's rank head, parameter counts).
     """
+    if dataset.structure.kind != "sphere":
+        raise BaselineError(
+            f"{dataset.path}: the voxel baseline fills closed surfaces, and these meshes "
+            "are open (disks); use the linear or atlasnet baseline"
+        )
     start = time.perf_counter()
     dev = torch.device(device)
     torch.manual_seed(config.seed)
@@ -215,7 +224,7 @@ def train_voxel(
         loss_g.backward()
         opt_g.step()
         D.requires_grad_(True)
-        losses = {"d": float(loss_d), "d_rank": float(loss_rank), "g": float(loss_g)}
+        losses = {"d": loss_d.item(), "d_rank": loss_rank.item(), "g": loss_g.item()}
         if log is not None and (step % config.log_every == 0 or step == config.steps):
             rate = (time.perf_counter() - start - voxel_seconds) / step
             log(

@@ -68,7 +68,7 @@ def occupancy(
         res = int(dims.max())
         occ = voxelize(v, faces, lo, lo + res * cell, res)[: dims[0], : dims[1], : dims[2]]
         return occ, lo
-    count = int(min(2_000_000, max(10_000, surface_area(v, faces) / (cell / 3) ** 2)))
+    count = int(min(400_000, max(10_000, surface_area(v, faces) / (cell / 3) ** 2)))
     pts = surface_points(v, faces, count, np.random.default_rng(0))
     idx = np.clip(((pts - lo) / cell).astype(int), 0, dims - 1)
     shell = np.zeros(tuple(dims), dtype=bool)

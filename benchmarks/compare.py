@@ -1,0 +1,212 @@
+"""Rank3DGAN next to the paper's comparison systems and the linear anchor, on one set of
+mesh-level measures (issue #12).
+
+    python benchmarks/compare.py --dataset lite --system rank3dgan=models/body-weight-cpu.pt \\
+        --system linear=runs/cmp/lite-linear/checkpoint-last.pt ...     # evaluate, keep rows
+    python benchmarks/compare.py --table                                 # compare.md + PNGs
+
+Each evaluated system appends one row to ``benchmarks/results/compare.jsonl`` (the latest row
+per dataset and system wins): ``evaluate_system``'s effect and leakage on the output meshes,
+the Chamfer nearest-real ratio on 10k surface points, the training time (baselines: their
+record; Rank3DGAN: the model card's), generation time per mesh and the file size. ``--table``
+writes ``compare.md`` and one interpolation figure per dataset (``compare.png`` for the body
+weight): a row per system, r = -1 ... 1, each system's most typical code z = 0 (a z is not
+shared across systems).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+RESULTS = Path(__file__).parent / "results"
+ROWS = RESULTS / "compare.jsonl"
+DATASETS = {
+    "lite": {"data": "data/lite3000", "attribute": "weight", "title": "anny-body-lite, weight"},
+    "arms": {
+        "data": "data/arms3000",
+        "attribute": "raised_arms",
+        "title": "anny-arms, raised arms",
+    },
+    "face": {"data": "data/face3000", "attribute": "happy", "title": "anny-face, happy"},
+}
+FIGURE = {"lite": "compare.png", "arms": "compare-arms.png", "face": "compare-face.png"}
+R_VALUES = (-1.0, -0.5, 0.0, 0.5, 1.0)
+CARD_MINUTES = {  # models/README.md, "time" rows (one shared CPU thread)
+    "body-weight-cpu.pt": 39.3,
+    "face-happy-cpu.pt": 25.0,
+    "arms-raised-cpu.pt": 45.4,
+}
+
+
+def load_system(path: str):  # noqa: ANN201
+    """(model, kind, training minutes or None) of a Rank3DGAN or baseline checkpoint."""
+    from rank3dgan.baselines import is_baseline, load_baseline
+    from rank3dgan.training import load_checkpoint
+
+    if is_baseline(path):
+        model = load_baseline(path)
+        seconds = model.record.get("train_seconds", model.record.get("fit_seconds"))
+        return model, model.kind, None if seconds is None else seconds / 60
+    return load_checkpoint(path), "rank3dgan", CARD_MINUTES.get(Path(path).name)
+
+
+def evaluate_row(dataset_key: str, name: str, path: str, quick: bool) -> dict:
+    from rank3dgan.data import load_dataset
+    from rank3dgan.evaluation.systems import SystemEvalConfig, evaluate_system
+
+    spec = DATASETS[dataset_key]
+    model, kind, minutes = load_system(path)
+    config = (
+        SystemEvalConfig(sweeps=4, samples=4, reference=40, holdout=4)
+        if quick
+        else SystemEvalConfig()
+    )
+    start = time.perf_counter()
+    report = evaluate_system(model, load_dataset(spec["data"]), config, log=print)
+    entry = report["control"].get(spec["attribute"], {})
+    return {
+        "dataset": dataset_key,
+        "system": name,
+        "kind": kind,
+        "checkpoint": path,
+        "attribute": spec["attribute"],
+        "effect_measure": entry.get("effect_measure"),
+        "effect_sd": entry.get("effect_sd"),
+        "ends": entry.get("ends"),
+        "leakage": {k: v["leakage"] for k, v in entry.get("leakage", {}).items()},
+        "nearest_real": report["nearest_real"],
+        "train_minutes": minutes,
+        "generation_ms_per_mesh": 1000 * report["generation_seconds_per_mesh"],
+        "size_mb": Path(path).stat().st_size / 2**20,
+        "mean_fid": None,
+        "evaluation_seconds": time.perf_counter() - start,
+        "config": report["config"],
+        "note": entry.get("note"),
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "quick": quick,
+    }
+
+
+def latest_rows() -> list[dict]:
+    rows: dict[tuple[str, str], dict] = {}
+    if ROWS.exists():
+        for line in ROWS.read_text().splitlines():
+            if line.strip():
+                row = json.loads(line)
+                rows[(row["dataset"], row["system"])] = row
+    return list(rows.values())
+
+
+def _fmt(x, spec: str = ".2f") -> str:  # noqa: ANN001
+    return "–" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, spec)
+
+
+LEAKS = {"lite": ("height", "width", "depth"), "arms": ("height", "arm_length", "volume"),
+         "face": ("height", "width", "depth")}  # fmt: skip
+
+
+def table(rows: list[dict]) -> str:
+    out = []
+    for key, spec in DATASETS.items():
+        mine = [r for r in rows if r["dataset"] == key]
+        if not mine:
+            continue
+        leaks = LEAKS[key]
+        out += [f"### {spec['title']}", ""]
+        head = ["system", "effect (SD)", "measure", *[f"leak {x}" for x in leaks]]
+        head += ["nearest real × (mm)", "mean-FID", "train min", "ms / mesh", "MB"]
+        out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for r in mine:
+            near = r["nearest_real"]
+            cells = [r["system"], _fmt(r["effect_sd"], "+.2f"), r["effect_measure"] or "–"]
+            cells += [_fmt(r["leakage"].get(x)) for x in leaks]
+            cells += [
+                f"{_fmt(near['ratio'])} ({near['generated_mm']:.1f} / {near['holdout_mm']:.1f})"
+            ]
+            cells += [_fmt(r.get("mean_fid"), ".3f"), _fmt(r["train_minutes"], ".1f")]
+            cells += [_fmt(r["generation_ms_per_mesh"], ".1f"), _fmt(r["size_mb"], ".1f")]
+            out.append("| " + " | ".join(cells) + " |")
+        out.append("")
+    return "\n".join(out)
+
+
+def figure(key: str, rows: list[dict]) -> Path | None:
+    """One row per system: G(0, r) for r in R_VALUES, one camera and scale for all."""
+    from rank3dgan.apps.render import render_grid, save_png
+    from rank3dgan.evaluation.systems import as_system
+
+    mine = [r for r in rows if r["dataset"] == key]
+    if not mine:
+        return None
+    meshes, labels = [], []
+    attr = DATASETS[key]["attribute"]
+    for r in mine:
+        model, _, _ = load_system(r["checkpoint"])
+        system = as_system(model)
+        z = torch.zeros(len(R_VALUES), system.sample_latents(1, seed=0).shape[1])
+        rr = torch.tensor(R_VALUES)[:, None]
+        for (v, f), value in zip(system.mesh_list(z, rr), R_VALUES, strict=True):
+            meshes.append((v, f))
+            labels.append(f"{r['system']} {attr}={value:+.1f}")
+    image = render_grid(
+        [v for v, _ in meshes], [f for _, f in meshes], rows=len(mine), cols=len(R_VALUES),
+        labels=labels, views=("front",), size=160,
+    )  # fmt: skip
+    return save_png(image, RESULTS / FIGURE[key])
+
+
+NOTES = """\
+How to read it: effect = change of the attribute's measure from r = -1 to +1 over 16 codes z
+(the other attributes at 0), in SDs of 200 real training meshes measured the same way; leak =
+how far another measure moves, in its own SDs, per unit of that effect; nearest real × = mean
+Chamfer distance (10k surface points against a 100k-point sample, both directions) from 32
+random G(z, r) to the nearest of 200 training meshes, over the same for 32 held-out real
+meshes (in brackets: generated / held-out mm). Volume is exact on closed meshes (template and
+marching-cubes meshes) and taken from the sealed occupancy of the surface samples on AtlasNet's
+open patches. The arm angle and arm length need no correspondence: the hand tips are the
+points geodesically farthest from the soles inside the body's 2 cm occupancy grid, the neck is
+on the midline at a height fitted on real meshes (agreement with the landmark measure on 120
+real anny-arms bodies: correlation 0.999, RMS 2.4°; arm length is neck to hand tip, not the
+landmark shoulder to wrist). mean-FID needs charts: it is the Rank3DGAN model card's number
+and not measured for the baselines. Train minutes: one CPU thread on the shared 2-core machine
+(Rank3DGAN: its model card). The figure rows use each system's most typical code, z = 0.
+"""
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--dataset", choices=sorted(DATASETS))
+    parser.add_argument("--system", action="append", default=[], metavar="NAME=CHECKPOINT")
+    parser.add_argument("--quick", action="store_true", help="small sizes (a smoke run)")
+    parser.add_argument("--table", action="store_true", help="write compare.md and the figures")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    for item in args.system:
+        name, _, path = item.partition("=")
+        row = evaluate_row(args.dataset, name, path, args.quick)
+        RESULTS.mkdir(exist_ok=True)
+        with ROWS.open("a") as handle:
+            handle.write(json.dumps(row) + "\n")
+        print(json.dumps(row))
+    if args.table:
+        rows = latest_rows()
+        text = "# Rank3DGAN and the comparison systems\n\n" + NOTES + "\n" + table(rows)
+        commands = RESULTS / "compare_commands.md"
+        if commands.exists():
+            text += "\n" + commands.read_text()
+        for key in DATASETS:
+            path = figure(key, rows)
+            if path is not None:
+                text += f"\n![{DATASETS[key]['title']}]({path.name})\n"
+        (RESULTS / "compare.md").write_text(text)
+        print(f"wrote {RESULTS / 'compare.md'}")
+
+
+if __name__ == "__main__":
+    main()

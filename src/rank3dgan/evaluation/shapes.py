@@ -3,8 +3,8 @@ output (template meshes, marching-cubes meshes, AtlasNet's patch soups) is measu
 
 - ``height``, ``width``, ``depth``: the extents of the surface (metres).
 - ``volume`` (litres): the exact signed volume of a closed mesh; for an open surface (a patch
-  soup), the volume of the occupancy grid its dense surface samples enclose after a closing
-  that seals gaps up to ``2 * cell``.
+  soup), the volume of the occupancy grid its dense surface samples enclose once the sampled
+  shell is thickened by two cells (sealing gaps up to about four cells) and thinned back.
 - ``arm_angle`` (degrees) and ``arm_length`` (metres), for bodies: the hand tips are the
   points geodesically farthest from the soles inside the body's occupancy grid, one per side
   (an arm is longer than the neck-to-head-top span, so in every pose the farthest points are
@@ -52,7 +52,8 @@ def occupancy(
     """The body's occupancy grid with cubic cells of side ``cell`` (metres).
 
     A closed mesh is voxelised by ray parity; an open one by its surface samples (one per
-    (cell / 3)^2 of area), a closing of two cells, and filling the enclosed cavities.
+    (cell / 3)^2 of area): the shell they mark, thickened by two cells, filled, and thinned
+    by two cells.
 
     Returns:
         occ (X, Y, Z) bool and lo (3,), the centre of cell (0, 0, 0) minus cell / 2.
@@ -73,9 +74,11 @@ def occupancy(
     idx = np.clip(((pts - lo) / cell).astype(int), 0, dims - 1)
     shell = np.zeros(tuple(dims), dtype=bool)
     shell[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+    # Thicken the sampled shell by two cells so that no gap between samples lets the outside
+    # in, fill what it encloses, then take the two cells back off.
     ball = ndimage.generate_binary_structure(3, 1)
-    sealed = ndimage.binary_closing(shell, ball, iterations=2)
-    return ndimage.binary_fill_holes(sealed), lo
+    filled = ndimage.binary_fill_holes(ndimage.binary_dilation(shell, ball, iterations=2))
+    return ndimage.binary_erosion(filled, ball, iterations=2), lo
 
 
 def mesh_volume_litres(verts: np.ndarray, faces: np.ndarray, cell: float = 0.01) -> float:

@@ -1,0 +1,592 @@
+"""AtlasNet with a ranker (Groueix et al. 2018, extended as in the Rank3DGAN paper §5).
+
+Each mesh becomes a cloud of ``points`` surface samples. A PointNet encoder maps a cloud to a
+shape code c; K patch decoders map points uv of the unit square, with [c, r], to 3D points, so
+the K patches cover the shape. The ranker is a separate PointNet giving one score per attribute.
+
+Training reads top to bottom in two phases:
+
+1. the ranker learns the training pairs (``ranking_loss``) and is frozen; its scores give each
+   training mesh a level among the real scores, r = 2 level - 1;
+2. encoder and decoder learn Chamfer(D(E(x), r_x), x) + nu L_rank, where L_rank is
+   ``generator_ranking_loss`` of the ranker's scores of D(c, r1) and D(c, r2), r1, r2 ~ U(-1, 1),
+   on the same code: r must move the score the way it says.
+
+Then a Gaussian is fitted to the training codes, so z ~ N(0, I) gives c = mean + L z, and G(z, r)
+is the K decoded patches of a g x g uv grid, triangulated into one mesh.
+
+All clouds live in one fixed box of the training meshes (never one per mesh): metric size, the
+thing weight and height sliders change, survives, and the decoder's tanh spans the box.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from rank3dgan.baselines.common import BaselineError, BaselineModel, score_levels, training_pairs
+from rank3dgan.geometry.pointcloud import surface_points
+from rank3dgan.training.losses import generator_ranking_loss, ranking_accuracy, ranking_loss
+
+BOX_MARGIN = 1.1
+"""The box's half-extent over the training points' half-range: tanh never needs to saturate."""
+
+
+@dataclass(frozen=True)
+class AtlasNetConfig:
+    """Settings of the AtlasNet baseline (defaults: the paper's scale)."""
+
+    points: int = 2500
+    """Surface points sampled once per mesh, by area, with a fixed seed."""
+    train_points: int = 2500
+    """Points per cloud used per step (a fresh random subset of ``points``), for the Chamfer
+    loss, the ranker and the codes; the decoder emits K * (train_points // K) points."""
+    patches: int = 25
+    """K, the number of patch decoders."""
+    encoder_widths: tuple[int, ...] = (64, 128, 1024)
+    """Widths of the encoder's shared per-point MLP (BN + ReLU), before the max pool."""
+    bottleneck: int = 1024
+    """Size of the shape code (the latent z)."""
+    decoder_widths: tuple[int, ...] = (1024, 512, 256, 128)
+    """Hidden widths of each patch MLP [uv, code, r] -> 3."""
+    ranker_widths: tuple[int, ...] = (64, 128, 1024)
+    """Widths of the ranker's per-point MLP, before the max pool."""
+    ranker_head: tuple[int, ...] = (256,)
+    """Hidden widths of the ranker's MLP from the pooled feature to the A scores."""
+    batch_size: int = 32
+    """Clouds per step (phase 2) and pairs per step (phase 1)."""
+    lr: float = 1e-3
+    """Adam learning rate of both phases."""
+    ranker_steps: int = 5000
+    """Phase 1: ranker steps on the training pairs."""
+    steps: int = 30000
+    """Phase 2: encoder and decoder steps."""
+    rank_weight: float = 0.01
+    """nu, the weight of the ranking loss in phase 2. The Chamfer term is ~3e-3 (box units) and
+    the ranker is frozen, with no critic to keep outputs real: on anny-body-lite nu = 1 games
+    the ranker (bodies twice as deep, held-out Chamfer 4x worse), while nu = 0.01 orders the
+    scores as well (same final rank loss, 0.04)."""
+    grid: int = 10
+    """g: each output patch is a g x g uv grid (2 (g-1)^2 triangles)."""
+    seed: int = 0
+    """Seed of the point samples, initial weights, batches and uv samples."""
+    log_every: int = 100
+    """Steps between progress lines."""
+
+
+PRESETS: dict[str, AtlasNetConfig] = {
+    # One CPU thread, 3000 anny-body-lite meshes: 0.22 s/step (ranker), 0.41-0.49 s/step
+    # (AtlasNet) on a shared 2-core machine, ~1 min of sampling and scoring: ~18 min in all.
+    "cpu-atlasnet": AtlasNetConfig(
+        train_points=512,
+        patches=8,
+        encoder_widths=(64, 128, 256),
+        bottleneck=128,
+        decoder_widths=(128, 128, 64),
+        ranker_widths=(32, 64, 128),
+        ranker_head=(64,),
+        batch_size=16,
+        ranker_steps=400,
+        steps=2000,
+        grid=12,
+    ),
+    "paper-atlasnet": AtlasNetConfig(),
+}
+
+
+# --- patches and meshes --------------------------------------------------------------------
+
+
+def uv_grid(g: int) -> np.ndarray:
+    """The g x g grid of the unit square, vertex i * g + j at (u, v) = (j, i) / (g - 1).
+
+    Returns:
+        (g * g, 2) float32.
+    """
+    t = np.linspace(0.0, 1.0, g, dtype=np.float32)
+    v, u = np.meshgrid(t, t, indexing="ij")  # (g, g) each
+    return np.stack([u.ravel(), v.ravel()], axis=1)
+
+
+def patch_faces(g: int) -> np.ndarray:
+    """Triangles of one g x g uv grid (two per cell, counter-clockwise in uv).
+
+    Returns:
+        (2 (g - 1)^2, 3) int64 indices into ``uv_grid(g)``.
+    """
+    if g < 2:
+        raise BaselineError(f"a patch grid needs g >= 2, got {g}")
+    i, j = np.meshgrid(np.arange(g - 1), np.arange(g - 1), indexing="ij")
+    a = (i * g + j).ravel()  # (g-1)^2 cell corners at (u, v) = (j, i)
+    b, c, d = a + 1, a + g, a + g + 1  # (j+1, i), (j, i+1), (j+1, i+1)
+    return np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)]).astype(np.int64)
+
+
+def patch_mesh(grid_points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """K decoded uv grids as one triangle mesh (each patch a disk, all oriented alike).
+
+    Args:
+        grid_points: (K, g * g, 3) the decoder's output on ``uv_grid(g)``, per patch.
+
+    Returns:
+        verts (K g^2, 3) float32 and faces (K 2 (g-1)^2, 3) int64, patch k's offset by k g^2.
+    """
+    k, n, _ = grid_points.shape
+    g = math.isqrt(n)
+    if g * g != n:
+        raise BaselineError(f"a patch has {n} points, not a square grid's g * g")
+    faces = patch_faces(g)[None] + (np.arange(k) * n)[:, None, None]  # (K, F_patch, 3)
+    return grid_points.reshape(k * n, 3).astype(np.float32), faces.reshape(-1, 3)
+
+
+# --- the box ---------------------------------------------------------------------------------
+
+
+def fit_box(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """The one box of all training clouds: centre of their bounds, half of the largest side.
+
+    Args:
+        points: (N, P, 3) metres.
+
+    Returns:
+        centre (3,) float64 and half-extent (a float, metres, times ``BOX_MARGIN``).
+    """
+    flat = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    lo, hi = flat.min(axis=0), flat.max(axis=0)
+    half = float((hi - lo).max()) / 2 * BOX_MARGIN
+    if not half > 0:
+        raise BaselineError("the training meshes have no extent: nothing to learn")
+    return (lo + hi) / 2, half
+
+
+def normalise(points: Tensor, centre: Tensor, half: Tensor) -> Tensor:
+    """Metres -> box coordinates ([-1, 1] on the training points). points (..., 3)."""
+    return (points - centre) / half
+
+
+def denormalise(points: Tensor, centre: Tensor, half: Tensor) -> Tensor:
+    """Box coordinates -> metres, the inverse of ``normalise``. points (..., 3)."""
+    return points * half + centre
+
+
+# --- networks ------------------------------------------------------------------------------
+
+
+class PointNet(nn.Module):
+    """Shared per-point MLP (Linear + BN, ReLU but after the last), max pool, then a head MLP.
+
+    (B, P, 3) -> (B, out). The encoder (head () to the bottleneck) and the ranker (a hidden head
+    to A scores) are both PointNets.
+    """
+
+    def __init__(self, widths: tuple[int, ...], head: tuple[int, ...], out: int) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        c = 3
+        for n, w in enumerate(widths):
+            layers += [nn.Linear(c, w), nn.BatchNorm1d(w)]
+            layers += [nn.ReLU()] if n < len(widths) - 1 else []
+            c = w
+        self.point_mlp = nn.Sequential(*layers)
+        tail: list[nn.Module] = []
+        for w in head:
+            tail += [nn.Linear(c, w), nn.ReLU()]
+            c = w
+        self.head = nn.Sequential(*tail, nn.Linear(c, out))
+
+    def forward(self, points: Tensor) -> Tensor:
+        b, p, _ = points.shape
+        f = self.point_mlp(points.reshape(b * p, 3)).reshape(b, p, -1)  # (B, P, C)
+        return self.head(f.max(dim=1).values)
+
+
+class PatchDecoder(nn.Module):
+    """K independent MLPs [uv, latent] -> tanh 3D point, evaluated as batched matmuls.
+
+    The first layer's latent part is computed once per (cloud, patch), not once per point.
+    """
+
+    def __init__(self, patches: int, latent: int, widths: tuple[int, ...]) -> None:
+        super().__init__()
+        dims = (*widths, 3)
+
+        def init(*shape: int, fan_in: int) -> nn.Parameter:
+            bound = 1.0 / math.sqrt(fan_in)  # nn.Linear's default
+            return nn.Parameter(torch.empty(*shape).uniform_(-bound, bound))
+
+        fan0 = 2 + latent
+        self.uv_weight = init(patches, 2, dims[0], fan_in=fan0)
+        self.latent_weight = init(patches, latent, dims[0], fan_in=fan0)
+        self.bias0 = init(patches, 1, dims[0], fan_in=fan0)
+        self.weights = nn.ParameterList(
+            init(patches, a, b, fan_in=a) for a, b in zip(dims[:-1], dims[1:], strict=True)
+        )
+        self.biases = nn.ParameterList(
+            init(patches, 1, b, fan_in=a) for a, b in zip(dims[:-1], dims[1:], strict=True)
+        )
+
+    def forward(self, latent: Tensor, uv: Tensor) -> Tensor:
+        """
+        Args:
+            latent: (B, L + A) codes concatenated with r.
+            uv: (K, P, 2) points of the unit square per patch, shared by the batch.
+
+        Returns:
+            (B, K, P, 3) points in box coordinates.
+        """
+        k, p, _ = uv.shape
+        b = latent.shape[0]
+        lat = torch.einsum("bl,klh->kbh", latent, self.latent_weight)  # (K, B, H)
+        pos = torch.bmm(uv, self.uv_weight) + self.bias0  # (K, P, H)
+        h = torch.relu(pos[:, None] + lat[:, :, None]).reshape(k, b * p, -1)  # (K, BP, H)
+        for n, (w, bias) in enumerate(zip(self.weights, self.biases, strict=True)):
+            h = torch.baddbmm(bias, h, w)
+            h = torch.relu(h) if n < len(self.weights) - 1 else torch.tanh(h)
+        return h.reshape(k, b, p, 3).transpose(0, 1)
+
+
+def build_networks(
+    config: AtlasNetConfig, attributes: int
+) -> tuple[PointNet, PatchDecoder, PointNet]:
+    """Encoder, decoder and ranker of a config, for A = ``attributes`` scores."""
+    encoder = PointNet(config.encoder_widths, (), config.bottleneck)
+    decoder = PatchDecoder(config.patches, config.bottleneck + attributes, config.decoder_widths)
+    ranker = PointNet(config.ranker_widths, config.ranker_head, attributes)
+    return encoder, decoder, ranker
+
+
+# --- training ------------------------------------------------------------------------------
+
+
+def sample_clouds(verts: np.ndarray, faces: np.ndarray, count: int, seed: int) -> np.ndarray:
+    """``count`` area-uniform surface points of every mesh, from one seeded generator.
+
+    Args:
+        verts: (N, V, 3) metres; faces: (F, 3).
+
+    Returns:
+        (N, count, 3) float32 metres.
+    """
+    rng = np.random.default_rng(seed)
+    return np.stack([surface_points(np.asarray(v), faces, count, rng) for v in verts])
+
+
+def chamfer_loss(a: Tensor, b: Tensor) -> Tensor:
+    """``chamfer(a, b)`` with a cheap backward: the nearest points are found without a graph,
+    and only the (B, P + Q) matched distances are differentiated (the same gradient).
+
+    Args:
+        a: (B, P, 3); b: (B, Q, 3).
+
+    Returns:
+        (B,) mean squared distance a -> b plus b -> a.
+    """
+    with torch.no_grad():
+        # two contiguous reductions: argmin over dim 1 of one (B, P, Q) block is ~4x slower
+        near_b = torch.cdist(a, b).argmin(dim=2)  # (B, P)
+        near_a = torch.cdist(b, a).argmin(dim=2)  # (B, Q)
+    to_b = torch.gather(b, 1, near_b[..., None].expand(-1, -1, 3))  # (B, P, 3)
+    to_a = torch.gather(a, 1, near_a[..., None].expand(-1, -1, 3))  # (B, Q, 3)
+    return (a - to_b).square().sum(-1).mean(1) + (b - to_a).square().sum(-1).mean(1)
+
+
+def fit_code_gaussian(codes: Tensor, ridge: float = 1e-4) -> tuple[Tensor, Tensor]:
+    """Mean and Cholesky factor of the codes' covariance plus ``ridge`` x its mean variance.
+
+    Args:
+        codes: (N, L).
+
+    Returns:
+        mean (L,) and lower-triangular L (L, L), float32: c = mean + L z for z ~ N(0, I).
+    """
+    c = codes.double()
+    mean = c.mean(dim=0)
+    cov = torch.cov(c.T) if len(c) > 1 else torch.zeros(c.shape[1], c.shape[1]).double()
+    cov = cov + (ridge * cov.diagonal().mean() + 1e-12) * torch.eye(len(mean), dtype=c.dtype)
+    return mean.float(), torch.linalg.cholesky(cov).float()
+
+
+@torch.no_grad()
+def _apply(net: nn.Module, clouds: Tensor, chunk: int = 64) -> Tensor:
+    """A PointNet in eval mode on (N, P, 3) clouds in chunks -> (N, out)."""
+    net.eval()
+    return torch.cat([net(clouds[s : s + chunk]) for s in range(0, len(clouds), chunk)])
+
+
+def _holdout_accuracy(dataset: Any, scores: Tensor) -> dict[str, float]:
+    """The ranker's accuracy on the held-out pairs, per attribute (NaN without any)."""
+    names = dataset.attribute_names
+    try:
+        i, j, labels = training_pairs(dataset, split=1)
+    except BaselineError:
+        return {name: float("nan") for name in names}
+    i, j, labels = (torch.from_numpy(a).to(scores.device) for a in (i, j, labels))
+    acc = ranking_accuracy(scores[i], scores[j], labels)
+    return {name: float(a) for name, a in zip(names, acc.cpu(), strict=True)}
+
+
+def _progress(log: Callable[[str], None] | None, phase: str, step: int, total: int,
+              losses: dict[str, deque], started: float, every: int) -> None:  # fmt: skip
+    if log is None or (step % every and step != total):
+        return
+    parts = " ".join(f"{k} {np.mean(v):.5f}" for k, v in losses.items())
+    log(f"{phase} step {step}/{total} {parts} {(time.perf_counter() - started) / step:.3f} s/step")
+
+
+def train_atlasnet(
+    dataset: Any,
+    config: AtlasNetConfig,
+    device: str = "cpu",
+    log: Callable[[str], None] | None = None,
+) -> tuple[dict[str, Tensor], dict[str, Any]]:
+    """Train the AtlasNet baseline on a dataset's training meshes and pairs.
+
+    Args:
+        dataset: a ``rank3dgan.data.Dataset`` (verts, faces, mesh_split, pairs,
+            attribute_names).
+        config: the settings.
+        device: where the networks train.
+        log: called with a progress line every ``log_every`` steps.
+
+    Returns:
+        The checkpoint state (networks under ``encoder.``, ``decoder.``, ``ranker.``; the box;
+        the code Gaussian; the real training scores) and the record (seconds, steps, final
+        losses, held-out pair accuracy of the ranker, parameter count).
+
+    Raises:
+        BaselineError: inconsistent sizes, too few training meshes, or no training pairs.
+    """
+    start = time.perf_counter()
+    if not 0 < config.train_points <= config.points or config.train_points < config.patches:
+        raise BaselineError(
+            f"need patches ({config.patches}) <= train_points ({config.train_points}) <= "
+            f"points ({config.points})"
+        )
+    dev = torch.device(device)
+    names = tuple(dataset.attribute_names)
+    train = np.flatnonzero(np.asarray(dataset.mesh_split) == 0)
+    if len(train) < 2:
+        raise BaselineError(f"{dataset.path}: AtlasNet needs at least 2 training meshes")
+    pi, pj, plabels = (torch.from_numpy(a) for a in training_pairs(dataset, split=0))
+    clouds = sample_clouds(dataset.verts, np.asarray(dataset.faces), config.points, config.seed)
+    centre, half = fit_box(clouds[train])
+    box_centre, box_half = torch.tensor(centre).float(), torch.tensor(half).float()
+    x_all = normalise(torch.from_numpy(clouds), box_centre, box_half).to(dev)  # (N, points, 3)
+    gen = torch.Generator().manual_seed(config.seed)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(config.seed)
+        encoder, decoder, ranker = (n.to(dev) for n in build_networks(config, len(names)))
+    b, npts = config.batch_size, config.train_points
+
+    # Phase 1: the ranker learns the training pairs, then is frozen.
+    ranker.train()
+    opt = torch.optim.Adam(ranker.parameters(), lr=config.lr)
+    losses = {"rank": deque(maxlen=50)}
+    phase_start = time.perf_counter()
+    for step in range(1, config.ranker_steps + 1):
+        pick = torch.randint(len(pi), (b,), generator=gen)
+        sub = torch.randperm(config.points, generator=gen)[:npts].to(dev)
+        pair = torch.cat([pi[pick], pj[pick]]).to(dev)
+        s = ranker(x_all[pair][:, sub])  # (2B, A)
+        loss = ranking_loss(s[:b], s[b:], plabels[pick].to(dev))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        losses["rank"].append(loss.item())
+        _progress(log, "ranker", step, config.ranker_steps, losses, phase_start, config.log_every)
+    ranker_loss = float(np.mean(losses["rank"])) if losses["rank"] else float("nan")
+    ranker.requires_grad_(False)
+    scores = _apply(ranker, x_all[:, :npts])  # (N, A), as every later score: npts points
+    real_scores = scores[torch.from_numpy(train).to(dev)]
+    r_all = torch.zeros(len(x_all), len(names), device=dev)
+    r_all[torch.from_numpy(train).to(dev)] = 2 * score_levels(real_scores, real_scores) - 1
+
+    # Phase 2: Chamfer to the input at its own r, plus the ranking loss of r1 vs r2 on one code.
+    encoder.train()
+    decoder.train()
+    opt = torch.optim.Adam([*encoder.parameters(), *decoder.parameters()], lr=config.lr)
+    losses = {"chamfer": deque(maxlen=50), "rank": deque(maxlen=50)}
+    per_patch = npts // config.patches
+    phase_start = time.perf_counter()
+    for step in range(1, config.steps + 1):
+        pick = torch.from_numpy(train)[torch.randint(len(train), (b,), generator=gen)].to(dev)
+        sub = torch.randperm(config.points, generator=gen)[:npts].to(dev)
+        x = x_all[pick][:, sub]  # (B, P, 3)
+        uv = torch.rand(config.patches, per_patch, 2, generator=gen).to(dev)
+        r12 = (torch.rand(2 * b, len(names), generator=gen) * 2 - 1).to(dev)  # (2B, A)
+        code = encoder(x)  # (B, L)
+        latent = torch.cat([code.repeat(3, 1), torch.cat([r_all[pick], r12])], dim=1)
+        y = decoder(latent, uv).reshape(3 * b, -1, 3)  # (3B, K n, 3): x's r, then r1, r2
+        rec = chamfer_loss(y[:b], x).mean()
+        s = ranker(y[b:])  # (2B, A)
+        rank = generator_ranking_loss(s[:b], s[b:], r12[:b], r12[b:])
+        loss = rec + config.rank_weight * rank
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        losses["chamfer"].append(rec.item())
+        losses["rank"].append(rank.item())
+        _progress(log, "atlasnet", step, config.steps, losses, phase_start, config.log_every)
+
+    codes = _apply(encoder, x_all[torch.from_numpy(train).to(dev), :npts])  # (N_train, L)
+    decoder.eval()
+    code_mean, code_chol = fit_code_gaussian(codes.cpu())
+    state = {f"encoder.{k}": v for k, v in encoder.state_dict().items()}
+    state |= {f"decoder.{k}": v for k, v in decoder.state_dict().items()}
+    state |= {f"ranker.{k}": v for k, v in ranker.state_dict().items()}
+    state |= {
+        "box_centre": box_centre,
+        "box_half": box_half,
+        "code_mean": code_mean,
+        "code_chol": code_chol,
+        "real_scores": real_scores,
+    }
+    state = {k: v.detach().cpu().clone() for k, v in state.items()}
+    chamfer_box = float(np.mean(losses["chamfer"])) if losses["chamfer"] else float("nan")
+    record = {
+        "train_seconds": time.perf_counter() - start,
+        "ranker_steps": config.ranker_steps,
+        "steps": config.steps,
+        "final_ranker_loss": ranker_loss,
+        "final_chamfer": chamfer_box,
+        "final_chamfer_m2": chamfer_box * half**2,
+        "final_rank_loss": float(np.mean(losses["rank"])) if losses["rank"] else float("nan"),
+        "holdout_pair_accuracy": _holdout_accuracy(dataset, scores),
+        "parameters": sum(p.numel() for n in (encoder, decoder, ranker) for p in n.parameters()),
+    }
+    return state, record
+
+
+# --- the loaded model ----------------------------------------------------------------------
+
+
+def _part(state: dict[str, Tensor], prefix: str) -> dict[str, Tensor]:
+    return {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
+
+
+class AtlasNetModel(BaselineModel):
+    """A loaded AtlasNet baseline: meshes of K triangulated patches, their own topology.
+
+    z is (B, bottleneck) ~ N(0, I), r is (B, A) in [-1, 1]; points and meshes are in metres.
+    """
+
+    kind = "atlasnet"
+    fixed_topology = False
+
+    def __init__(
+        self,
+        state: dict[str, Tensor],
+        attribute_names: tuple[str, ...],
+        config: dict[str, Any],
+        record: dict[str, Any],
+        device: str | torch.device = "cpu",
+    ) -> None:
+        self.device = torch.device(device)
+        self.settings = atlasnet_config(config)
+        self.attribute_names = tuple(attribute_names)
+        self.encoder, self.decoder, self.ranker = build_networks(
+            self.settings, len(attribute_names)
+        )
+        for prefix, net in (("encoder.", self.encoder), ("decoder.", self.decoder),
+                            ("ranker.", self.ranker)):  # fmt: skip
+            net.load_state_dict(_part(state, prefix))
+            net.to(self.device).eval().requires_grad_(False)
+        s = {k: v.to(self.device) for k, v in state.items() if "." not in k}
+        self.box_centre, self.box_half = s["box_centre"], s["box_half"]
+        self.code_mean, self.code_chol = s["code_mean"], s["code_chol"]
+        self.real_scores = s["real_scores"]
+        self.latent_dim = self.settings.bottleneck
+        self.config = dict(config)
+        self.record = dict(record)
+        self.step = int(record.get("ranker_steps", 0)) + int(record.get("steps", 0))
+        g, k = self.settings.grid, self.settings.patches
+        self.faces = patch_mesh(np.zeros((k, g * g, 3), dtype=np.float32))[1]
+        """(K 2 (g-1)^2, 3) int64, the faces every output mesh shares."""
+
+    def codes(self, z: Tensor) -> Tensor:
+        """(B, L) latents -> (B, L) shape codes mean + L z."""
+        z = torch.as_tensor(z, dtype=torch.float32, device=self.device)
+        return self.code_mean + z @ self.code_chol.T
+
+    def latents(self, codes: Tensor) -> Tensor:
+        """(B, L) shape codes -> (B, L) latents, the inverse of ``codes``."""
+        d = (codes - self.code_mean).T  # (L, B)
+        return torch.linalg.solve_triangular(self.code_chol, d, upper=False).T
+
+    def _decode(self, z: Tensor, r: Tensor | float | None, uv: Tensor) -> Tensor:
+        """(B, L), r, uv (K, P, 2) -> (B, K, P, 3) metres."""
+        c = self.codes(z)
+        y = self.decoder(torch.cat([c, self._r(c, r)], dim=1), uv.to(self.device))
+        return denormalise(y, self.box_centre, self.box_half)
+
+    @torch.no_grad()
+    def points(
+        self, z: Tensor, r: Tensor | float | None = None, count: int = 2500, seed: int = 0
+    ) -> Tensor:
+        """Decoded points of G(z, r) at random uv (a seeded draw: the same every call).
+
+        Returns:
+            (B, count, 3) metres, spread evenly over the K patches.
+        """
+        k = self.settings.patches
+        gen = torch.Generator().manual_seed(seed)
+        per_patch = -(-count // k)
+        uv = torch.rand(k, per_patch, 2, generator=gen)
+        keep = torch.randperm(k * per_patch, generator=gen)[:count].to(self.device)
+        y = self._decode(z, r, uv)  # (B, K, n, 3)
+        return y.reshape(len(y), -1, 3)[:, keep]
+
+    @torch.no_grad()
+    def mesh_list(
+        self, z: Tensor, r: Tensor | float | None = None
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Meshes of G(z, r): per code, verts (K g^2, 3) float32 metres, faces (F, 3) int64."""
+        k, g = self.settings.patches, self.settings.grid
+        uv = torch.from_numpy(uv_grid(g))[None].expand(k, -1, -1)  # (K, g^2, 2)
+        y = self._decode(z, r, uv).cpu().numpy()  # (B, K, g^2, 3)
+        return [(patch_mesh(grid)[0], self.faces) for grid in y]
+
+    def _box(self, points: Tensor) -> Tensor:
+        p = torch.as_tensor(points, dtype=torch.float32, device=self.device)
+        return normalise(p[None] if p.dim() == 2 else p, self.box_centre, self.box_half)
+
+    @torch.no_grad()
+    def rank(self, points: Tensor) -> Tensor:
+        """(B, P, 3) clouds in metres -> (B, A) ranker scores. They compare with the real ones
+        (``real_scores``) at P = ``train_points``, the count the ranker learnt with."""
+        return self.ranker(self._box(points))
+
+    @torch.no_grad()
+    def encode_points(self, points: Tensor) -> tuple[Tensor, Tensor]:
+        """(z, r) of real clouds (B, P, 3) metres (best at P = ``train_points``): z (B, L) the
+        encoder's code in latent coordinates (``codes(z)`` is the code, so ``points(z, r)``
+        reconstructs the cloud), r (B, A) its scores' levels among the real ones, in [-1, 1]."""
+        x = self._box(points)
+        r = score_levels(self.real_scores, self.ranker(x)) * 2 - 1
+        return self.latents(self.encoder(x)), r
+
+
+def atlasnet_config(values: dict[str, Any]) -> AtlasNetConfig:
+    """An AtlasNetConfig from a dict (lists become tuples), refusing unknown fields."""
+    known = {f.name: f for f in fields(AtlasNetConfig)}
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise BaselineError(
+            f"unknown atlasnet setting(s) {', '.join(unknown)}; known: {sorted(known)}"
+        )
+    base = AtlasNetConfig()
+    clean = {k: tuple(v) if isinstance(getattr(base, k), tuple) else v for k, v in values.items()}
+    return replace(base, **clean)
+
+
+def config_dict(config: AtlasNetConfig) -> dict[str, Any]:
+    """The checkpoint form of a config (``atlasnet_config`` reads it back)."""
+    return asdict(config)

@@ -56,6 +56,13 @@ def load_system(path: str):  # noqa: ANN201
     return load_checkpoint(path), "rank3dgan", CARD_MINUTES.get(Path(path).name)
 
 
+def card_mean_fid(path: str) -> float | None:
+    """The mean-FID of a shipped model's card (models/cards.json), None for other files."""
+    cards = Path(__file__).parents[1] / "models" / "cards.json"
+    card = json.loads(cards.read_text()).get(Path(path).name, {}) if cards.exists() else {}
+    return card.get("mean_fid")
+
+
 def evaluate_row(dataset_key: str, name: str, path: str, quick: bool) -> dict:
     from rank3dgan.data import load_dataset
     from rank3dgan.evaluation.systems import SystemEvalConfig, evaluate_system
@@ -80,11 +87,12 @@ def evaluate_row(dataset_key: str, name: str, path: str, quick: bool) -> dict:
         "effect_sd": entry.get("effect_sd"),
         "ends": entry.get("ends"),
         "leakage": {k: v["leakage"] for k, v in entry.get("leakage", {}).items()},
+        "leakage_detail": entry.get("leakage", {}),
         "nearest_real": report["nearest_real"],
         "train_minutes": minutes,
         "generation_ms_per_mesh": 1000 * report["generation_seconds_per_mesh"],
         "size_mb": Path(path).stat().st_size / 2**20,
-        "mean_fid": None,
+        "mean_fid": card_mean_fid(path) if kind == "rank3dgan" else None,
         "evaluation_seconds": time.perf_counter() - start,
         "config": report["config"],
         "note": entry.get("note"),
@@ -111,7 +119,35 @@ LEAKS = {"lite": ("height", "width", "depth"), "arms": ("height", "arm_length", 
          "face": ("height", "width", "depth")}  # fmt: skip
 
 
-def table(rows: list[dict]) -> str:
+def real_slopes(key: str, count: int = 200) -> dict[str, float]:
+    """How far each measure moves per SD of the attribute's measure over real training meshes,
+    taken along the ground-truth attribute (``slider_effect``'s ``real_slope``): the leakage a
+    perfect slider would show."""
+    from rank3dgan.data import load_dataset
+    from rank3dgan.evaluation.measures import MEASURE_OF, slider_effect
+    from rank3dgan.evaluation.shapes import calibrate_neck_ratio, shape_measures
+
+    spec = DATASETS[key]
+    ds = load_dataset(spec["data"])
+    target = MEASURE_OF.get(spec["attribute"])
+    if target is None:
+        return {}
+    train = np.flatnonzero(ds.mesh_split == 0)[:count]
+    verts = np.asarray(ds.verts[train], dtype=np.float64)
+    arms = key == "arms"
+    lm = dict(zip(ds.structure.landmark_names, ds.structure.landmarks, strict=True))
+    ratio = calibrate_neck_ratio(verts[:24], ds.faces, lm["neck_back"]) if arms else 0.83
+    m = shape_measures([(v, ds.faces) for v in verts], arms=arms, neck_ratio=ratio)
+    others = {k: v for k, v in m.items() if k != target}
+    dummy = np.zeros((1, 2))
+    effect = slider_effect(
+        np.array([[0.0, 1.0]]), {k: dummy for k in others}, m[target], others,
+        ds.attributes[train, ds.attribute_names.index(spec["attribute"])],
+    )  # fmt: skip
+    return {k: v["real_slope"] for k, v in effect["leakage"].items()}
+
+
+def table(rows: list[dict], slopes: dict[str, dict[str, float]] | None = None) -> str:
     out = []
     for key, spec in DATASETS.items():
         mine = [r for r in rows if r["dataset"] == key]
@@ -132,6 +168,15 @@ def table(rows: list[dict]) -> str:
             cells += [_fmt(r.get("mean_fid"), ".3f"), _fmt(r["train_minutes"], ".1f")]
             cells += [_fmt(r["generation_ms_per_mesh"], ".1f"), _fmt(r["size_mb"], ".1f")]
             out.append("| " + " | ".join(cells) + " |")
+        slope = (slopes or {}).get(key)
+        if slope:
+            cells = [
+                "real meshes (slope)",
+                "",
+                "",
+                *[_fmt(abs(slope.get(x, np.nan))) for x in leaks],
+            ]
+            out.append("| " + " | ".join(cells + [""] * 5) + " |")
         out.append("")
     return "\n".join(out)
 
@@ -173,9 +218,12 @@ open patches. The arm angle and arm length need no correspondence: the hand tips
 points geodesically farthest from the soles inside the body's 2 cm occupancy grid, the neck is
 on the midline at a height fitted on real meshes (agreement with the landmark measure on 120
 real anny-arms bodies: correlation 0.999, RMS 2.4°; arm length is neck to hand tip, not the
-landmark shoulder to wrist). mean-FID needs charts: it is the Rank3DGAN model card's number
-and not measured for the baselines. Train minutes: one CPU thread on the shared 2-core machine
-(Rank3DGAN: its model card). The figure rows use each system's most typical code, z = 0.
+landmark shoulder to wrist). The "real meshes (slope)" row is how far each measure moves per SD
+of the attribute's measure when the real attribute changes: the leakage a slider that follows
+the data exactly would show (heavier bodies are deeper, too). mean-FID needs charts: it is
+the Rank3DGAN model card's number and not measured for the baselines. Train minutes: one CPU
+thread on the shared 2-core machine (Rank3DGAN: its model card). The figure rows use each
+system's most typical code, z = 0.
 """
 
 
@@ -196,7 +244,8 @@ def main() -> None:
         print(json.dumps(row))
     if args.table:
         rows = latest_rows()
-        text = "# Rank3DGAN and the comparison systems\n\n" + NOTES + "\n" + table(rows)
+        slopes = {k: real_slopes(k) for k in DATASETS if any(r["dataset"] == k for r in rows)}
+        text = "# Rank3DGAN and the comparison systems\n\n" + NOTES + "\n" + table(rows, slopes)
         commands = RESULTS / "compare_commands.md"
         if commands.exists():
             text += "\n" + commands.read_text()

@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
-SPHERE = "sphere"
-DISK = "disk"
-KINDS = (SPHERE, DISK)
+from rank3dgan.geometry.kinds import DISK, KINDS, SPHERE
+
+__all__ = ["DISK", "KINDS", "SPHERE", "orbit", "reflect_disk", "rotate_sphere", "symmetrize"]
 
 
 def _negated_index(n: int, like: Any) -> Any:

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from rank3dgan.charts.symmetry import DISK, SPHERE
 from rank3dgan.geometry.cut import MeshTopology, cut_path, seam_sides
+from rank3dgan.geometry.kinds import DISK, SPHERE
 from rank3dgan.geometry.laplacian import DEFAULT_MIN_WEIGHT, edge_weights
 from rank3dgan.geometry.mesh import MeshError, boundary_loops
 from rank3dgan.geometry.sparse_solve import PatternSolver

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rank3dgan.charts.symmetry import DISK, SPHERE
+from rank3dgan.geometry.kinds import DISK, SPHERE
 
 INSIDE_TOLERANCE = 1e-9
 SNAP = 1e-9

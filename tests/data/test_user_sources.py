@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from rank3dgan.data import DatasetError, SourceError, prepare_dataset
-from rank3dgan.data.source import get_source
+from rank3dgan.data import DatasetError, SourceError, get_source, prepare_dataset
 
 from .conftest import tetra_sphere, write_pca_npz, write_structure
 

@@ -4,7 +4,8 @@ from rank3dgan.data.dataset import Dataset, load_dataset
 from rank3dgan.data.errors import DatasetError, SourceError
 from rank3dgan.data.pairs import Pairs
 from rank3dgan.data.prepare import prepare_dataset, summary
-from rank3dgan.data.source import MeshSource, Structure, Template, get_source, source_names
+from rank3dgan.data.registry import get_source, source_names
+from rank3dgan.data.source import MeshSource, Structure, Template
 
 __all__ = [
     "Dataset",

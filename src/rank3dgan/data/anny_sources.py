@@ -18,7 +18,6 @@ from rank3dgan.data.source import (
     Template,
     check_attributes,
     load_structure_file,
-    register,
 )
 
 BODY_ATTRIBUTES = ("weight", "gender", "age", "height", "muscle")
@@ -228,9 +227,3 @@ class AnnyFaceSource:
 @functools.lru_cache(maxsize=1)
 def _face_structure() -> tuple[Structure, dict]:
     return load_structure_file("anny-face")
-
-
-register("anny-body")(lambda: AnnyBodySource(lite=False))
-register("anny-body-lite")(lambda: AnnyBodySource(lite=True))
-register("anny-face")(lambda: AnnyFaceSource())
-register("anny-arms")(AnnyArmsSource)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from rank3dgan.data.errors import DatasetError, SourceError
-from rank3dgan.data.source import Samples, Template, check_attributes, register
+from rank3dgan.data.source import Samples, Template, check_attributes
 from rank3dgan.data.user_structure import read_structure_json
 
 MESH_SUFFIXES = (".obj", ".ply")
@@ -166,6 +166,3 @@ class FolderSource:
                 )
             out.append(verts * self.scale)
         return np.stack(out).astype(np.float32)
-
-
-register("folder")(FolderSource)

@@ -14,7 +14,7 @@ import numpy as np
 
 from rank3dgan.data.errors import DatasetError, SourceError
 from rank3dgan.data.sampling import sample_ends
-from rank3dgan.data.source import Samples, Structure, Template, check_attributes, register
+from rank3dgan.data.source import Samples, Structure, Template, check_attributes
 from rank3dgan.data.user_structure import read_structure_json, structure_from_arrays
 
 FREE_SIGMA = 3.0
@@ -247,7 +247,3 @@ def _load_cached(fmt: str, path: str, k: int | None, scale: float | None) -> Lin
         _CACHE.clear()
         _CACHE[key] = loader(path, k, default_scale if scale is None else scale)
     return _CACHE[key]
-
-
-for _fmt in _LOADERS:
-    register(_fmt)(lambda path, _f=_fmt, **kw: LinearModelSource(path=path, format=_f, **kw))

@@ -15,7 +15,8 @@ import rank3dgan
 from rank3dgan.data.dataset import FORMAT, VERSION, Dataset, DatasetWriter, load_dataset
 from rank3dgan.data.errors import DatasetError, SourceError
 from rank3dgan.data.pairs import TRAIN, make_pairs, split_given_pairs, split_meshes
-from rank3dgan.data.source import MeshSource, get_source
+from rank3dgan.data.registry import get_source
+from rank3dgan.data.source import MeshSource
 
 # (meshes, pairs) as in the paper's Table 1 (bodies 15,000 / 5,000; faces 5,000 / 5,000).
 DEFAULT_COUNTS = {

@@ -1,13 +1,13 @@
 """What every mesh source gives: a template with its chart structure, and sampled meshes.
 
-A source is a small object with three methods (`template`, `sample`, `vertices`); the registry maps
-the names used by ``rank3dgan prepare --source NAME`` to factories.
+A source is a small object with three methods (`template`, `sample`, `vertices`);
+:mod:`rank3dgan.data.registry` maps the names used by ``rank3dgan prepare --source NAME`` to
+factories.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from importlib import resources
 from typing import Any, Protocol
@@ -90,44 +90,6 @@ class MeshSource(Protocol):
         ...
 
 
-_REGISTRY: dict[str, Callable[..., MeshSource]] = {}
-
-
-def register(name: str) -> Callable[[Callable[..., MeshSource]], Callable[..., MeshSource]]:
-    """Class decorator adding a source factory to the registry."""
-
-    def wrap(factory: Callable[..., MeshSource]) -> Callable[..., MeshSource]:
-        _REGISTRY[name] = factory
-        return factory
-
-    return wrap
-
-
-def source_names() -> tuple[str, ...]:
-    """Names accepted by `get_source`."""
-    _load_builtin()
-    return tuple(_REGISTRY)
-
-
-def get_source(name: str, **options: Any) -> MeshSource:
-    """Instantiate a registered source.
-
-    Args:
-        name: e.g. ``"anny-body-lite"``, ``"folder"``, ``"pca-npz"``.
-        **options: source options (e.g. ``path=`` for user sources).
-
-    Raises:
-        SourceError: unknown name or bad options.
-    """
-    _load_builtin()
-    if name not in _REGISTRY:
-        raise SourceError(f"unknown source {name!r}; choose one of {', '.join(_REGISTRY)}")
-    try:
-        return _REGISTRY[name](**options)
-    except TypeError as e:
-        raise SourceError(f"bad options for source {name!r}: {e}") from e
-
-
 def check_attributes(requested: tuple[str, ...], available: tuple[str, ...], source: str) -> None:
     """Refuse unknown, duplicate or missing attribute names with a clear message."""
     if not requested:
@@ -140,8 +102,3 @@ def check_attributes(requested: tuple[str, ...], available: tuple[str, ...], sou
         )
     if len(set(requested)) != len(requested):
         raise SourceError(f"attributes repeated in {requested}")
-
-
-def _load_builtin() -> None:
-    # Importing the modules registers their sources.
-    from rank3dgan.data import anny_sources, folder_source, pca_sources  # noqa: F401

@@ -65,7 +65,7 @@ def _cmd_charts(args: argparse.Namespace) -> int:
 
 
 def _cmd_roundtrip(args: argparse.Namespace) -> int:
-    from rank3dgan.charts.api import roundtrip_dataset, roundtrip_file
+    from rank3dgan.data.roundtrip import roundtrip_dataset, roundtrip_file
 
     if (args.mesh is None) == (args.data is None):
         raise ValueError("give either a MESH file or --data DIR (a dataset directory)")

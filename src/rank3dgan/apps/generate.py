@@ -175,7 +175,7 @@ def write_output(
             ``extra_meshes`` (e.g. the input mesh of edit).
         record: latents.json content (its ``meshes[m]["file"]`` are set here).
     """
-    from rank3dgan.apps.render import render_grid, save_png
+    from rank3dgan.render import render_grid, save_png
 
     faces = loaded.model.faces
     files = [f"{stem}.{fmt}" for stem in stems]

@@ -53,9 +53,9 @@ def inspect_dataset(
         A JSON-friendly dict: the summary text, counts, attribute ranges, pair label counts
         and the picture paths.
     """
-    from rank3dgan.apps.render import render_grid, save_png
     from rank3dgan.charts.multichart import build_chart_operators
     from rank3dgan.charts.picture import save_chart_png
+    from rank3dgan.render import render_grid, save_png
 
     ds = load_dataset(path)
     out = Path(out_dir) if out_dir is not None else Path("out/inspect") / Path(path).name

@@ -89,7 +89,7 @@ def _plots(report: dict, out: Path, model: Any, ds: Any) -> dict[str, str]:
 
 
 def _sweep_pictures(report: dict, out: Path, ds: Any) -> dict[str, str]:
-    from rank3dgan.apps.render import render_grid, save_png
+    from rank3dgan.render import render_grid, save_png
 
     files = {}
     control = report.get("control") or {}

@@ -129,7 +129,7 @@ def render_sweep(
     meshes: Tensor, faces: np.ndarray, r_values: Tensor, path: Path, name: str
 ) -> Path | None:
     """Render a (Z, S, V, 3) sweep as a Z x S grid PNG at ``path``; None if rendering fails."""
-    from rank3dgan.apps.render import render_grid, save_png
+    from rank3dgan.render import render_grid, save_png
 
     z_count, s_count = meshes.shape[:2]
     flat = meshes.reshape(z_count * s_count, *meshes.shape[2:]).cpu().numpy()

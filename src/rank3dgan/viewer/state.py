@@ -291,7 +291,7 @@ class ViewerState:
         Raises:
             ViewerError: the model does not rank exactly two attributes.
         """
-        from rank3dgan.apps.render import render_grid
+        from rank3dgan.render import render_grid
 
         if len(self.attribute_names) != 2:
             raise ViewerError(

@@ -25,16 +25,16 @@ from torch.utils.flop_counter import flop_registry
 
 from rank3dgan.data.prepare import DEFAULT_COUNTS
 from rank3dgan.data.source import load_structure_file
-from rank3dgan.training.checkpoint import build_networks
-from rank3dgan.training.config import TRAIN_PRESETS
-from rank3dgan.training.data import ChartNormalizer
-from rank3dgan.training.losses import (
+from rank3dgan.models.losses import (
     generator_ranking_loss,
     gradient_penalty,
     ranking_loss,
     wgan_critic_loss,
     wgan_generator_loss,
 )
+from rank3dgan.training.checkpoint import build_networks
+from rank3dgan.training.config import TRAIN_PRESETS
+from rank3dgan.training.data import ChartNormalizer
 
 STRUCTURE_OF = {"anny-body": "anny-body", "anny-body-lite": "anny-body-lite",
                 "anny-face": "anny-face"}  # fmt: skip

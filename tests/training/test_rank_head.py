@@ -3,7 +3,7 @@
 import torch
 
 from rank3dgan.models import MODEL_PRESETS, Critic
-from rank3dgan.training.losses import ranking_accuracy, ranking_loss
+from rank3dgan.models.losses import ranking_accuracy, ranking_loss
 
 
 def toy_charts(attribute: torch.Tensor, generator: torch.Generator) -> torch.Tensor:

@@ -25,6 +25,14 @@ from torch.nn import functional as F
 from rank3dgan.atomic import atomic_path
 from rank3dgan.data.dataset import load_dataset
 from rank3dgan.models.basis import LinearBasis
+from rank3dgan.models.losses import (
+    generator_ranking_loss,
+    gradient_penalty,
+    ranking_accuracy,
+    ranking_loss,
+    wgan_critic_loss,
+    wgan_generator_loss,
+)
 from rank3dgan.training import distributed
 from rank3dgan.training.calibration import SliderCalibration, fit_calibration
 from rank3dgan.training.checkpoint import LAST, build_networks, read_checkpoint, save_checkpoint
@@ -36,14 +44,6 @@ from rank3dgan.training.config import (
     get_preset,
 )
 from rank3dgan.training.data import ChartData, ChartNormalizer
-from rank3dgan.training.losses import (
-    generator_ranking_loss,
-    gradient_penalty,
-    ranking_accuracy,
-    ranking_loss,
-    wgan_critic_loss,
-    wgan_generator_loss,
-)
 from rank3dgan.training.monitor import RunLog, render_sweep, sweep_metrics
 
 RESUMABLE = ("steps", "epochs", "encoder_steps", "log_every", "eval_every", "sample_every",

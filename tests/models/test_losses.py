@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from rank3dgan.models import MODEL_PRESETS, Critic
-from rank3dgan.training.losses import (
+from rank3dgan.models.losses import (
     generator_ranking_loss,
     gradient_penalty,
     ranking_accuracy,

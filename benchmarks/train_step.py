@@ -23,6 +23,7 @@ import torch
 from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils.flop_counter import flop_registry
 
+from rank3dgan.charts.normalize import ChartNormalizer
 from rank3dgan.data.prepare import DEFAULT_COUNTS
 from rank3dgan.data.source import load_structure_file
 from rank3dgan.models.losses import (
@@ -34,7 +35,6 @@ from rank3dgan.models.losses import (
 )
 from rank3dgan.training.checkpoint import build_networks
 from rank3dgan.training.config import TRAIN_PRESETS
-from rank3dgan.training.data import ChartNormalizer
 
 STRUCTURE_OF = {"anny-body": "anny-body", "anny-body-lite": "anny-body-lite",
                 "anny-face": "anny-face"}  # fmt: skip

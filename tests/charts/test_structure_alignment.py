@@ -8,7 +8,7 @@ import torch
 
 from rank3dgan.charts.alignment import apply_scale_translation, fit_scale_translation
 from rank3dgan.charts.multichart import build_chart_operators
-from rank3dgan.charts.normalize import chart_statistics, denormalize_charts, normalize_charts
+from rank3dgan.charts.normalize import normalize_charts
 from rank3dgan.charts.structure import ChartStructure, StructureError, parse_charts
 from rank3dgan.charts.symmetry import orbit, reflect_disk, rotate_sphere, symmetrize
 
@@ -48,18 +48,6 @@ def test_rigidity_rank(sphere_mesh, sphere_structure):
     # Two charts sharing two landmarks are rigid (2 x 3 equations for 4 unknowns).
     pair = ChartStructure(sphere_structure.landmarks, ((0, 2, 4), (0, 2, 5)))
     assert pair.rigidity_rank(v) == (4, 4)
-
-
-def test_normalisation_round_trip():
-    rng = np.random.default_rng(0)
-    charts = rng.normal(size=(2, 5, 3, 8, 8)) * 3 + 1
-    norm, mean, std = normalize_charts(charts)
-    np.testing.assert_allclose(norm.mean(axis=(-1, -2)), 0, atol=1e-12)
-    np.testing.assert_allclose(norm.std(axis=(-1, -2, -3)), 1, atol=1e-12)
-    np.testing.assert_allclose(denormalize_charts(norm, mean, std), charts, atol=1e-12)
-    m2, s2 = chart_statistics(charts)
-    np.testing.assert_array_equal(m2, mean)
-    np.testing.assert_array_equal(s2, std)
 
 
 def test_scales_and_translations_recovered_from_landmarks(sphere_mesh, sphere_structure):

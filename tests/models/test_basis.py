@@ -44,8 +44,8 @@ def test_basis_generator_charts_are_the_normalised_charts_of_its_mesh(
     sphere_mesh, sphere_structure
 ):
     from rank3dgan.charts.multichart import build_chart_operators
+    from rank3dgan.charts.normalize import ChartNormalizer
     from rank3dgan.geometry.torch_ops import sample_charts, to_torch_sparse
-    from rank3dgan.training.data import ChartNormalizer
 
     verts0, faces = sphere_mesh
     n = 8

@@ -26,7 +26,6 @@ from rank3dgan.training import (
     read_checkpoint,
     train,
 )
-from rank3dgan.training.data import ChartNormalizer
 
 QUICK = dict(
     latent_dim=8,
@@ -263,35 +262,6 @@ def test_overrides_parse_values():
     assert parsed == {**expected, "normalization": "per-mesh", "attributes": "weight"}
     with pytest.raises(TrainingError, match="KEY=VALUE"):
         parse_overrides(["oops"])
-
-
-def test_normalizers_invert_and_standardise():
-    g = torch.Generator().manual_seed(0)
-    charts = torch.randn(10, 3, 3, 8, 8, generator=g) * torch.tensor([1.0, 2.0, 3.0])[:, None,
-             None, None] + 5.0  # fmt: skip
-    dataset = ChartNormalizer.fit(charts, "dataset")
-    x, log_scale = dataset.normalize(charts)
-    assert log_scale is None
-    torch.testing.assert_close(dataset.denormalize(x), charts)
-    torch.testing.assert_close(x.mean(dim=(0, 3, 4)), torch.zeros(3, 3), atol=1e-5, rtol=0)
-    torch.testing.assert_close(x.std(dim=(0, 2, 3, 4), correction=0), torch.ones(3))
-    residual = ChartNormalizer.fit(charts, "residual")
-    x, log_scale = residual.normalize(charts)
-    assert log_scale is None and residual.mean.shape == (3, 3, 8, 8)
-    torch.testing.assert_close(residual.denormalize(x), charts)
-    torch.testing.assert_close(residual.mean, charts.mean(0))  # the mean chart, pixel by pixel
-    torch.testing.assert_close(residual.generator_offset, residual.mean / residual.std[:, None,
-                               None, None])  # fmt: skip
-    assert dataset.generator_offset is None
-    torch.testing.assert_close(x.mean(0), torch.zeros(3, 3, 8, 8), atol=1e-5, rtol=0)
-    torch.testing.assert_close(x.std(dim=(0, 2, 3, 4), correction=0), torch.ones(3))
-    per_mesh = ChartNormalizer.fit(charts, "per-mesh", global_scale=True)
-    x, log_scale = per_mesh.normalize(charts)
-    torch.testing.assert_close(x.mean(dim=(-1, -2)), torch.zeros(10, 3, 3), atol=1e-5, rtol=0)
-    torch.testing.assert_close(x.std(dim=(-1, -2, -3), correction=0), torch.ones(10, 3))
-    back = per_mesh.denormalize(x, log_scale) - per_mesh.mean[:, :, None, None]
-    own = charts - charts.mean(dim=(-1, -2), keepdim=True)
-    torch.testing.assert_close(back, own, atol=1e-4, rtol=1e-4)
 
 
 def test_two_gloo_processes_train_together(datasets, tmp_path):

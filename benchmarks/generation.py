@@ -71,7 +71,7 @@ def main() -> None:
     from rank3dgan.models import count_parameters
 
     if args.checkpoint:
-        from rank3dgan.training.checkpoint import load_checkpoint
+        from rank3dgan.trained import load_checkpoint
 
         model = load_checkpoint(args.checkpoint, device)
         generator, lift = model.generator, model.lift

@@ -33,7 +33,7 @@ from rank3dgan.models.losses import (
     wgan_critic_loss,
     wgan_generator_loss,
 )
-from rank3dgan.training.checkpoint import build_networks
+from rank3dgan.trained import build_networks
 from rank3dgan.training.config import TRAIN_PRESETS
 
 STRUCTURE_OF = {"anny-body": "anny-body", "anny-body-lite": "anny-body-lite",

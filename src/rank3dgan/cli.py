@@ -486,7 +486,7 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from rank3dgan.training.checkpoint import export_model
+    from rank3dgan.trained import export_model
 
     extra = {"note": args.note} if args.note else None
     out = export_model(args.checkpoint, args.out, extra, half=args.half)

@@ -131,7 +131,7 @@ def test_preset_trains_saves_resumes_and_generates(preset, datasets, tmp_path):
 
 def _check_export(path: Path, model, z, r, tmp_path: Path) -> None:
     """A slim export is smaller and generates exactly what the full checkpoint does."""
-    from rank3dgan.training.checkpoint import export_model
+    from rank3dgan.trained import export_model
 
     slim = export_model(path, tmp_path / "slim.pt", {"command": "test"})
     assert slim.stat().st_size < path.stat().st_size

@@ -45,7 +45,7 @@ class LoadedModel:
     """A checkpoint loaded for the applications."""
 
     model: Any
-    """The ``rank3dgan.training.TrainedModel``."""
+    """The ``rank3dgan.trained.TrainedModel``."""
     path: Path
     """Checkpoint file."""
     sha256: str
@@ -101,7 +101,7 @@ def load_model(path: str | os.PathLike, device: str = "cpu") -> LoadedModel:
     Raises:
         TrainingError (a ValueError): missing, unreadable or foreign file.
     """
-    from rank3dgan.training import load_checkpoint
+    from rank3dgan.trained import load_checkpoint
 
     path = Path(path)
     if not path.is_file():

@@ -112,7 +112,7 @@ def evaluate(
             a bad FCN.
     """
     from rank3dgan.data import load_dataset
-    from rank3dgan.training.checkpoint import load_checkpoint
+    from rank3dgan.trained import load_checkpoint
 
     start = time.perf_counter()
     timings: dict[str, float] = {}

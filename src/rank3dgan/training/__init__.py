@@ -1,14 +1,18 @@
-"""Training: configs and presets, losses, the loop, checkpoints and the trained model."""
+"""Training: presets, the loop, the encoder phase, slider calibration fitting, data parallel.
 
-from rank3dgan.training.checkpoint import TrainedModel, load_checkpoint, read_checkpoint
-from rank3dgan.training.config import (
-    TRAIN_PRESETS,
+The checkpoint format and the trained model are in :mod:`rank3dgan.trained`, the losses in
+:mod:`rank3dgan.models.losses`; the names below stay importable from here.
+"""
+
+from rank3dgan.trained import (
     TrainConfig,
+    TrainedModel,
     TrainingError,
-    apply_overrides,
-    get_preset,
-    parse_overrides,
+    load_checkpoint,
+    read_checkpoint,
 )
+from rank3dgan.trained.config import apply_overrides
+from rank3dgan.training.config import TRAIN_PRESETS, get_preset, parse_overrides
 from rank3dgan.training.loop import train
 
 __all__ = [

@@ -5,44 +5,21 @@ real meshes' range of the attribute. After training, the model's own rank score 
 traced over r; the user's slider [-1, 1] is mapped linearly onto the part of the trained range
 [-1, 1] where the median score over z lies between the real training meshes' ``low_q`` and
 ``high_q`` percentile scores. The map only ever shrinks the trained range (G never sees r
-outside [-1, 1] in training, so it is not extrapolated).
+outside [-1, 1] in training, so it is not extrapolated). The map itself,
+:class:`SliderCalibration`, is part of the trained model (:mod:`rank3dgan.trained.calibration`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import Tensor
 
+from rank3dgan.trained.calibration import SliderCalibration
 
-@dataclass
-class SliderCalibration:
-    """Per attribute, the model's r at the user's r = -1 (``low``) and r = +1 (``high``)."""
-
-    low: Tensor
-    """Shape (A,), in [-1, 1]."""
-    high: Tensor
-    """Shape (A,), in [-1, 1], > low."""
-
-    def to_model(self, r: Tensor) -> Tensor:
-        """User r (B, A) -> the r G was trained on (B, A)."""
-        low, high = self.low.to(r), self.high.to(r)
-        return low + (r + 1) * 0.5 * (high - low)
-
-    def to_user(self, r: Tensor) -> Tensor:
-        """Model r (B, A) (e.g. the encoder's) -> user r (B, A)."""
-        low, high = self.low.to(r), self.high.to(r)
-        return 2 * (r - low) / (high - low) - 1
-
-    def state(self) -> dict:
-        return {"low": self.low.cpu(), "high": self.high.cpu()}
-
-    @classmethod
-    def from_state(cls, state: dict) -> SliderCalibration:
-        return cls(state["low"].float(), state["high"].float())
+__all__ = ["SliderCalibration", "crossing", "fit_calibration"]
 
 
 def crossing(t: np.ndarray, score: np.ndarray, level: float, side: str) -> float:

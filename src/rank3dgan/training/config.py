@@ -1,8 +1,7 @@
-"""Training configurations (frozen dataclasses) and the training presets (DESIGN.md §4, §5).
+"""Training presets (DESIGN.md §4, §5) and ``--set KEY=VALUE`` parsing.
 
-Each field carries a docstring right below it; ``rank3dgan train --help`` lists them. The number
-of charts K and of attributes A are not fields: they come from the dataset's structure and from
-``attributes``. ``--set KEY=VALUE`` overrides any field (:func:`apply_overrides`).
+The configuration dataclass itself, with its checkpoint form, is in :mod:`rank3dgan.trained.config`
+(re-exported here); ``--set KEY=VALUE`` overrides any field (:func:`apply_overrides`).
 """
 
 from __future__ import annotations
@@ -10,238 +9,33 @@ from __future__ import annotations
 import ast
 import dataclasses
 import json
-from dataclasses import dataclass
 from typing import Any
 
-from rank3dgan.models.config import ModelConfig, model_config
+from rank3dgan.trained.config import (
+    NORMALIZATIONS,
+    TrainConfig,
+    TrainingError,
+    apply_overrides,
+    config_from_dict,
+    config_to_dict,
+    describe_fields,
+    model_config_from_dict,
+)
 
-
-class TrainingError(ValueError):
-    """A training request that cannot run as given; the message names the fix."""
-
-
-NORMALIZATIONS = ("dataset", "residual", "per-mesh")
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Everything one training run needs besides the dataset (DESIGN.md §5)."""
-
-    data_source: str = "anny-body"
-    """Dataset source the preset is tuned for (`rank3dgan prepare SOURCE`); informational."""
-    attributes: tuple[str, ...] | None = None
-    """Ranked attributes, in order; None ranks every dataset attribute, () trains an
-    unconditional GAN (no rank head loss, no r input)."""
-    chart_size: int | None = None
-    """n, chart resolution (a power of two); None takes the dataset's chart size."""
-    generator_widths: tuple[int, ...] = (1536, 768, 384, 192, 96)
-    """G channels at 4x4, 8x8, ..., n x n (log2(n/4) + 1 entries)."""
-    critic_widths: tuple[int, ...] = (96, 192, 384, 768, 1536)
-    """D (and E) channels at n x n, ..., 4x4."""
-    latent_dim: int = 128
-    """Dimension of z ~ N(0, I)."""
-    generator_output: str = "charts"
-    """What G makes: "charts" (the reference's convolutional generator) or "basis:K" (an MLP
-    emits K coefficients of a PCA basis of the training meshes, stored in the checkpoint;
-    charts = normalise(W (mean + B c)), so the critic, the FCN and mean-FID still see charts,
-    and the mesh comes out exactly, without the lift)."""
-    mlp_widths: tuple[int, ...] = (256, 256)
-    """Hidden widths of the basis generator's MLP (generator_output basis:K)."""
-    calibrate: bool = False
-    """Map the user's r in [-1, 1] onto the range of r where the median rank score of G(z, r)
-    lies between the real training meshes' 2nd and 98th percentile scores (fitted after the
-    GAN phase, stored in the checkpoint, applied by generate, edit, evaluate and the viewer),
-    so that the slider spans the data's range and no further."""
-    snapshot_every: int = 0
-    """Also keep a copy of the checkpoint every this many GAN steps, as
-    ``checkpoint-step-NNNNNNN.pt`` (0: never), to evaluate along the way."""
-    base_convs: int = 1
-    """G: 3x3 convolutions at 4x4 after the linear layer."""
-    convs_per_block: int = 2
-    """G and D: 3x3 convolutions per resolution block."""
-    top_convs: int = 1
-    """D: 3x3 convolutions at 4x4 before the 4x4 valid convolution."""
-    projection: str = "max"
-    """Projection layer orbit reduction: "max" (reference) or "mean"."""
-    landmark_start_epoch: int | None = 50
-    """Epoch from which G's landmark consistency layer is on; None removes it (one-chart
-    structures have no shared landmarks and never use it)."""
-    landmark_gamma: float = 10.0
-    """Weight of the landmark layer's scale prior."""
-    normalization: str = "dataset"
-    """Chart normalisation: "dataset" (per chart+channel mean and per chart std over the training
-    set; charts keep per-mesh offsets and relative scale, meshes come back metric, G has no
-    zero-mean layer), "residual" (the training set's mean chart, pixel by pixel, and the per
-    chart std of the residuals: G makes each mesh's deviation from the average mesh; metric,
-    no zero-mean layer) or "per-mesh" (reference: each chart's own mean and std)."""
-    residual_std: float = 1.0
-    """Std of the normalised charts under "residual" normalisation. Small values (0.1) match
-    the scale of G's output at initialisation (~0.06) and keep the distance between real and
-    generated charts near the gradient penalty's unit slope (at 1, 24 charts of 32^2 put them
-    ~250 apart and the penalty cannot hold the critic near 1-Lipschitz: GP terms of ~1000)."""
-    global_scale: bool = False
-    """G also outputs per-chart log-scales and D sees them (per-mesh normalisation only: there
-    they restore the scale it removes; under "dataset" the scale is already in the charts)."""
-    batch_size: int = 64
-    """Real and generated singles per step (global, over all processes)."""
-    pair_batch_size: int = 32
-    """Real ranked pairs per critic step (global); generated pairs are batch_size // 2."""
-    pairs_share_z: bool = False
-    """Generated pairs share z and differ only in r (reference: independent z)."""
-    epochs: int = 100
-    """GAN epochs; an epoch is (training meshes // batch_size) steps."""
-    steps: int | None = None
-    """GAN steps; overrides epochs when given."""
-    n_critic: int = 1
-    """Critic steps per generator step."""
-    gp_weight: float = 10.0
-    """lambda, weight of the WGAN-GP gradient penalty."""
-    rank_gp_weight: float = 0.0
-    """Weight of a penalty mean ||grad_x rank(x_hat)||^2 on D's rank scores at the WGAN-GP
-    interpolates (0: off, as the reference). It keeps the ranker from rising along directions
-    real meshes never vary in, which G otherwise exploits (r then changes D's score, not the
-    attribute)."""
-    rank_weight: float = 1.0
-    """nu, weight of the generated-pair rank loss in L_G (the real-pair loss in L_D has 1)."""
-    lr_generator: float = 1e-4
-    """Adam learning rate of G."""
-    lr_critic: float = 1e-4
-    """Adam learning rate of D."""
-    betas: tuple[float, float] = (0.5, 0.9)
-    """Adam betas of G, D and E."""
-    ema_decay: float = 0.999
-    """Decay of the exponential moving average of G's weights (used for samples and output)."""
-    encoder_steps: int = 5000
-    """Encoder steps after the GAN, with ||G(E(x)) - x||^2 on real charts (G frozen)."""
-    encoder_lr: float = 1e-4
-    """Adam learning rate of E."""
-    encoder_latent_weight: float = 1.0
-    """Weight of ||E(G(z, r)) - (z, r)||^2 on generated samples in the encoder loss (anchors
-    r on generated meshes, as RankCGAN's encoder); 0 uses only the reconstruction term."""
-    seed: int = 0
-    """Seeds initialisation, batches, z, r and the penalty's interpolation."""
-    log_every: int = 10
-    """Steps between JSON-lines / TensorBoard records."""
-    eval_every: int = 250
-    """Steps between held-out rank accuracy and r-sweep measurements."""
-    sample_every: int = 1000
-    """Steps between sample renders of an r sweep, also rendered at the end (0: never)."""
-    checkpoint_every: int = 500
-    """Steps between checkpoints (one is always written at the end)."""
-    sample_count: int = 4
-    """Fixed latent codes in sample renders and sweep measurements."""
-    sweep_points: int = 5
-    """Values of r from -1 to 1 in a sweep."""
-
-    def __post_init__(self) -> None:
-        n = self.chart_size
-        if n is not None and (n < 4 or n & (n - 1)):
-            raise TrainingError(f"chart_size must be a power of two >= 4 (e.g. 32, 64), got {n}")
-        if self.normalization not in NORMALIZATIONS:
-            raise TrainingError(
-                f"normalization must be one of {NORMALIZATIONS}, got {self.normalization!r}"
-            )
-        if self.global_scale and self.normalization != "per-mesh":
-            raise TrainingError(
-                "global_scale needs normalization='per-mesh' (dataset and residual keep the "
-                "scale in the charts); set normalization=per-mesh or global_scale=false"
-            )
-        if self.basis_size is not None and self.normalization == "per-mesh":
-            raise TrainingError(
-                "generator_output basis:K needs an affine chart normalisation; set "
-                "normalization=residual (or dataset)"
-            )
-        if self.snapshot_every < 0:
-            raise TrainingError(f"snapshot_every must be >= 0, got {self.snapshot_every}")
-        if not self.residual_std > 0:
-            raise TrainingError(f"residual_std must be > 0, got {self.residual_std}")
-        for name in ("batch_size", "n_critic", "sample_count", "sweep_points"):
-            if getattr(self, name) < 1:
-                raise TrainingError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.batch_size < 2:
-            raise TrainingError("batch_size must be >= 2 (generated pairs need two samples)")
-        for name in ("steps", "epochs", "encoder_steps", "pair_batch_size"):
-            value = getattr(self, name)
-            if value is not None and value < 0:
-                raise TrainingError(f"{name} must be >= 0, got {value}")
-        if not 0.0 <= self.ema_decay < 1.0:
-            raise TrainingError(f"ema_decay must be in [0, 1), got {self.ema_decay}")
-
-    @property
-    def basis_size(self) -> int | None:
-        """K of ``generator_output == "basis:K"``; None for the chart generator.
-
-        Raises:
-            TrainingError: a generator_output that is neither "charts" nor "basis:K".
-        """
-        kind, _, size = self.generator_output.partition(":")
-        if kind == "charts" and not size:
-            return None
-        if kind == "basis" and size.isdigit() and int(size) >= 1:
-            return int(size)
-        raise TrainingError(
-            f"generator_output must be 'charts' or 'basis:K' with K >= 1 (e.g. basis:64), got "
-            f"{self.generator_output!r}"
-        )
-
-    @property
-    def ranked(self) -> bool:
-        """Whether the run learns attribute controls (False for unconditional baselines)."""
-        return self.attributes != ()
-
-    def model(self, num_charts: int, chart_size: int, chart_kind: str, num_attributes: int):
-        """The ModelConfig of this run for a dataset with K charts of the given kind.
-
-        Raises:
-            TrainingError: widths that do not fit the chart size, or another bad combination.
-        """
-        landmark = self.landmark_start_epoch if num_charts > 1 else None
-        try:
-            return model_config(
-                num_charts,
-                chart_size,
-                num_attributes,
-                tuple(self.generator_widths),
-                tuple(self.critic_widths),
-                latent_dim=self.latent_dim,
-                base_convs=self.base_convs,
-                convs_per_block=self.convs_per_block,
-                top_convs=self.top_convs,
-                projection=self.projection,
-                landmark_start_epoch=landmark,
-                landmark_gamma=self.landmark_gamma,
-                chart_kind=chart_kind,
-                global_scale=self.global_scale,
-                zero_mean=self.normalization == "per-mesh",
-                output="charts" if self.basis_size is None else "basis",
-                basis_size=self.basis_size or 64,
-                mlp_widths=tuple(self.mlp_widths),
-            )
-        except (ValueError, TypeError) as exc:
-            raise TrainingError(f"model configuration: {exc}") from None
-
-
-def model_config_from_dict(data: dict[str, Any]) -> ModelConfig:
-    """Rebuild a ModelConfig from ``dataclasses.asdict`` output (lists back to tuples)."""
-    from rank3dgan.models.config import CriticConfig, GeneratorConfig
-
-    def fix(d: dict[str, Any]) -> dict[str, Any]:
-        return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
-
-    return ModelConfig(
-        GeneratorConfig(**fix(data["generator"])), CriticConfig(**fix(data["critic"]))
-    )
-
-
-def config_to_dict(config: TrainConfig) -> dict[str, Any]:
-    """JSON-friendly form of a config (tuples become lists)."""
-    return json.loads(json.dumps(dataclasses.asdict(config)))
-
-
-def config_from_dict(data: dict[str, Any]) -> TrainConfig:
-    """Inverse of :func:`config_to_dict`."""
-    return apply_overrides(TrainConfig(), {k: v for k, v in data.items()})
-
+__all__ = [
+    "NORMALIZATIONS",
+    "TRAIN_PRESETS",
+    "TrainConfig",
+    "TrainingError",
+    "apply_overrides",
+    "config_from_dict",
+    "config_to_dict",
+    "describe_fields",
+    "get_preset",
+    "model_config_from_dict",
+    "parse_overrides",
+    "parse_value",
+]
 
 _BODY_CPU = dict(
     data_source="anny-body-lite",
@@ -358,60 +152,3 @@ def parse_overrides(items: list[str] | tuple[str, ...]) -> dict[str, Any]:
             raise TrainingError(f"--set expects KEY=VALUE, got {item!r}")
         out[key.strip().replace("-", "_")] = parse_value(value)
     return out
-
-
-def apply_overrides(config: TrainConfig, overrides: dict[str, Any] | None) -> TrainConfig:
-    """``config`` with some fields replaced, each value coerced to the field's kind.
-
-    Raises:
-        TrainingError: an unknown field or a value of the wrong kind.
-    """
-    if not overrides:
-        return config
-    fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
-    unknown = sorted(set(overrides) - set(fields))
-    if unknown:
-        raise TrainingError(
-            f"unknown config field(s) {unknown}; known fields: {', '.join(sorted(fields))}"
-        )
-    values = {}
-    for key, value in overrides.items():
-        default = getattr(TrainConfig(), key)
-        kind = type(getattr(config, key)) if getattr(config, key) is not None else type(default)
-        if isinstance(value, list):
-            value = tuple(value)
-        if key == "attributes" and isinstance(value, str):
-            value = (value,) if value else ()
-        if value is not None and kind is tuple and not isinstance(value, tuple):
-            value = (value,)
-        if isinstance(value, int) and not isinstance(value, bool) and kind is float:
-            value = float(value)
-        ok = (
-            value is None
-            or kind is type(None)
-            or isinstance(value, kind)
-            or (kind is int and isinstance(value, int) and not isinstance(value, bool))
-        )
-        if not ok:
-            got = f"{value!r} ({type(value).__name__})"
-            raise TrainingError(f"config field {key} expects {kind.__name__}, got {got}")
-        values[key] = value
-    return dataclasses.replace(config, **values)
-
-
-def describe_fields() -> str:
-    """One line per field with its default and docstring (for ``--help``)."""
-    import inspect
-
-    source = inspect.getsource(TrainConfig)
-    lines = []
-    for field in dataclasses.fields(TrainConfig):
-        marker = f"    {field.name}:"
-        doc = ""
-        if marker in source:
-            rest = source.split(marker, 1)[1]
-            if '"""' in rest:
-                doc = rest.split('"""', 2)[1].split(".")[0].replace("\n", " ")
-                doc = " ".join(doc.split())
-        lines.append(f"  {field.name}: {doc}")
-    return "\n".join(lines)

@@ -23,6 +23,7 @@ import torch
 from torch.nn import functional as F
 
 from rank3dgan.atomic import atomic_path
+from rank3dgan.charts.normalize import ChartNormalizer
 from rank3dgan.data.dataset import load_dataset
 from rank3dgan.models.basis import LinearBasis
 from rank3dgan.models.losses import (
@@ -33,17 +34,20 @@ from rank3dgan.models.losses import (
     wgan_critic_loss,
     wgan_generator_loss,
 )
-from rank3dgan.training import distributed
-from rank3dgan.training.calibration import SliderCalibration, fit_calibration
-from rank3dgan.training.checkpoint import LAST, build_networks, read_checkpoint, save_checkpoint
-from rank3dgan.training.config import (
+from rank3dgan.trained.calibration import SliderCalibration
+from rank3dgan.trained.checkpoint import LAST, read_checkpoint, save_checkpoint
+from rank3dgan.trained.config import (
     TrainConfig,
     TrainingError,
     apply_overrides,
     config_to_dict,
-    get_preset,
+    model_config_from_dict,
 )
-from rank3dgan.training.data import ChartData, ChartNormalizer
+from rank3dgan.trained.model import build_networks
+from rank3dgan.training import distributed
+from rank3dgan.training.calibration import fit_calibration
+from rank3dgan.training.config import get_preset
+from rank3dgan.training.data import ChartData
 from rank3dgan.training.monitor import RunLog, render_sweep, sweep_metrics
 
 RESUMABLE = ("steps", "epochs", "encoder_steps", "log_every", "eval_every", "sample_every",
@@ -249,8 +253,6 @@ def train(
 
     # -- 3. models, optimizers, RNG -----------------------------------------------------------
     torch.manual_seed(config.seed)  # same initial weights in every process
-    from rank3dgan.training.config import model_config_from_dict
-
     model_cfg = model_config_from_dict(resolved["model_config"])
     G, D, E = build_networks(model_cfg, dataset.structure, normalizer, dev, basis, data.sampling)
     G_ema = copy.deepcopy(G).eval().requires_grad_(False)

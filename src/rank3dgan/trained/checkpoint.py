@@ -1,0 +1,107 @@
+"""The checkpoint file: state dicts plus the config that rebuilds the models.
+
+A checkpoint is a dict of tensors, numbers, strings, lists and dicts only, written atomically
+(temp file + ``os.replace``) and read with ``torch.load(..., weights_only=True)``. It holds
+everything generation needs: G (EMA), E, D, the chart structure, the template (which rebuilds
+W and L), the normalisation statistics, the attribute names, the chart size and both configs.
+:func:`rank3dgan.trained.load_checkpoint` turns one into a :class:`~rank3dgan.trained.TrainedModel`.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from rank3dgan.atomic import atomic_path
+from rank3dgan.trained.config import TrainingError
+
+FORMAT = "rank3dgan-checkpoint"
+VERSION = 1
+LAST = "checkpoint-last.pt"
+
+
+def save_checkpoint(state: dict[str, Any], path: str | os.PathLike) -> Path:
+    """Write a checkpoint atomically: an interrupted save leaves the previous file intact."""
+    path = Path(path)
+    state = {"format": FORMAT, "version": VERSION, **state}
+    with atomic_path(path) as tmp:
+        torch.save(state, tmp)
+    return path
+
+
+def read_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu") -> dict:
+    """Load a checkpoint dict (``weights_only=True``: no pickled code runs).
+
+    Raises:
+        TrainingError: the file is missing, unreadable or not a rank3dgan checkpoint.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise TrainingError(f"{path}: no checkpoint there (train with `rank3dgan train` first)")
+    try:
+        state = torch.load(path, map_location=device, weights_only=True)
+    except Exception as exc:  # torch raises several types for truncated / foreign files
+        raise TrainingError(f"{path}: unreadable checkpoint ({exc})") from None
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        raise TrainingError(f"{path}: not a {FORMAT} file")
+    if state.get("version") != VERSION:
+        raise TrainingError(f"{path}: checkpoint version {state.get('version')}, need {VERSION}")
+    return state
+
+
+SHIPPED_KEYS = (
+    "config",
+    "model_config",
+    "structure",
+    "normalizer",
+    "generator_ema",
+    "critic",
+    "encoder",
+    "epoch",
+    "step",
+    "template_verts",
+    "faces",
+    "chart_size",
+    "attribute_names",
+)
+OPTIONAL_KEYS = ("basis", "calibration", "calibration_record")
+"""Keys a shipped model keeps when the checkpoint has them (newer runs)."""
+
+
+def export_model(
+    path: str | os.PathLike,
+    out: str | os.PathLike,
+    extra: dict | None = None,
+    half: bool = False,
+) -> Path:
+    """Write a slim copy of a checkpoint holding only what :func:`load_checkpoint` needs.
+
+    Optimiser states, RNG states and the non-EMA generator are dropped (they only serve
+    ``--resume``), so a shipped model is a few MB.
+
+    Args:
+        path: a training checkpoint.
+        out: the file to write (atomically).
+        extra: JSON-friendly metadata stored under ``"info"`` (e.g. the training command).
+        half: store the network weights as float16 (half the size; they are cast back to
+            float32 on load, so generation stays deterministic).
+
+    Returns:
+        The written path.
+    """
+    state = read_checkpoint(path)
+    missing = [k for k in SHIPPED_KEYS if k not in state]
+    if missing:
+        raise TrainingError(f"{path}: checkpoint lacks {missing}; is it from `rank3dgan train`?")
+    slim = {k: state[k] for k in SHIPPED_KEYS}
+    slim.update({k: state[k] for k in OPTIONAL_KEYS if state.get(k) is not None})
+    if half:
+        for key in ("generator_ema", "critic", "encoder"):
+            slim[key] = {
+                name: t.half() if t.is_floating_point() else t for name, t in slim[key].items()
+            }
+    slim["info"] = dict(extra or {}, half=half)
+    return save_checkpoint(slim, out)

@@ -53,6 +53,26 @@ def test_inspect_prints_and_renders(dataset, tmp_path):
         assert Image.open(png).size[0] > 100
 
 
+def test_a_small_dataset_prepares_with_one_warning(tmp_path, capsys):
+    """20 meshes keep 2 for holdout; with seed 2 both are light, so no held-out pair exists."""
+    from rank3dgan.cli import main
+
+    def prepare(out, meshes, pairs, *more):
+        return main(["prepare", "--source", "anny-body-lite", "--attributes", "weight",
+                     "--meshes", str(meshes), "--pairs", str(pairs), "--quiet",
+                     "--out", str(tmp_path / out), *more])  # fmt: skip
+
+    assert prepare("small", 20, 10, "--seed", "2") == 0
+    out, err = capsys.readouterr()
+    assert err.count("warning") == 1 and "rank3dgan: warning: the held-out meshes (2)" in err
+    assert "allow 0 of the 1 held-out pairs" in err and "--meshes" in err
+    assert "pairs 9 (9 train, 0 holdout" in out
+    # one training mesh cannot give a pair: a one-line error naming the flag
+    assert prepare("two", 2, 2, "--holdout", "0.4") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "use more meshes (--meshes)" in err
+
+
 def test_dataset_errors_are_one_line(tmp_path):
     for args in (
         ("inspect", tmp_path / "missing"),

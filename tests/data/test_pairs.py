@@ -1,12 +1,15 @@
 import numpy as np
 import pytest
 
-from rank3dgan.data.errors import SourceError
+from rank3dgan.data.errors import DatasetWarning, SourceError
 from rank3dgan.data.pairs import (
     HOLDOUT,
     TRAIN,
     add_label_noise,
+    all_drawable_pairs,
+    count_drawable_pairs,
     make_pairs,
+    sample_pairs,
     split_given_pairs,
     split_meshes,
 )
@@ -98,3 +101,79 @@ def test_given_pairs_drop_pairs_across_the_split():
     assert dropped == 2
     np.testing.assert_array_equal(pairs.i, [0, 2])
     np.testing.assert_array_equal(pairs.split, [0, 1])
+
+
+def _reachable_pairs(ends):
+    """Slow reference of what `sample_pairs` can draw: for every mesh i, the partners at the
+    opposite end of every attribute, or (when there are none) of some single attribute."""
+    pairs = set()
+    for i in range(len(ends)):
+        full = [j for j in range(len(ends)) if (ends[j] == -ends[i]).all()]
+        one = [j for j in range(len(ends)) if (ends[j] == -ends[i]).any()]
+        pairs |= {(min(i, j), max(i, j)) for j in (full or one)}
+    return pairs
+
+
+@pytest.mark.parametrize("n, n_attr, seed", [(7, 1, 0), (9, 2, 1), (12, 3, 2), (6, 2, 3)])
+def test_drawable_pairs_match_a_slow_reference(n, n_attr, seed):
+    rng = np.random.default_rng(seed)
+    ends = rng.choice(np.array([-1, 1], np.int8), size=(n, n_attr))
+    ends[: n // 3] = ends[0]  # uneven patterns, some absent
+    attrs = rng.normal(size=(n, n_attr))
+    expected = _reachable_pairs(ends)
+    assert count_drawable_pairs(ends) == len(expected)
+    i, j, labels = all_drawable_pairs(ends, attrs, np.arange(n), np.random.default_rng(0))
+    assert {(min(a, b), max(a, b)) for a, b in zip(i, j)} == expected and len(i) == len(expected)
+    np.testing.assert_array_equal(labels >= 0, ends[i] == -ends[j])
+    # the sampler, asked for more than there are, never draws a pair outside them
+    si, sj, _ = sample_pairs(ends, attrs, np.arange(n), 4 * len(expected), rng)
+    assert {(min(a, b), max(a, b)) for a, b in zip(si, sj)} <= expected
+
+
+def test_a_small_holdout_gets_every_pair_it_allows_and_one_warning():
+    ends = np.array([[1], [-1]] * 8 + [[1], [1], [1], [-1]], np.int8)  # last 4 held out
+    attrs = np.arange(20, dtype=float)[:, None] * ends
+    split = np.array([TRAIN] * 16 + [HOLDOUT] * 4, np.uint8)
+    with pytest.warns(DatasetWarning, match=r"held-out meshes \(4\) allow 3 of the 5") as caught:
+        pairs = make_pairs(ends, attrs, split, 20, 0.25, 0.0, np.random.default_rng(0))
+    assert len(caught) == 1
+    held = pairs.split == HOLDOUT
+    got = {(min(a, b), max(a, b)) for a, b in zip(pairs.i[held], pairs.j[held])}
+    assert got == {(16, 19), (17, 19), (18, 19)}  # all of them, once each
+    assert (pairs.split == TRAIN).sum() == 15 and (pairs.labels >= 0).all()
+
+
+def test_a_holdout_at_one_end_gets_no_pairs_and_the_rest_is_unchanged():
+    ends = np.array([[1], [-1]] * 9 + [[1], [1]], np.int8)
+    attrs = np.arange(20, dtype=float)[:, None] * ends
+    split = np.array([TRAIN] * 18 + [HOLDOUT] * 2, np.uint8)
+    with pytest.warns(DatasetWarning, match="allow 0 of the 1"):
+        pairs = make_pairs(ends, attrs, split, 10, 0.1, 0.0, np.random.default_rng(0))
+    assert (pairs.split == HOLDOUT).sum() == 0 and len(pairs) == 9
+    # the training pairs are the ones drawn when the held-out split asks for nothing
+    train_only = make_pairs(ends, attrs, split, 9, 0.0, 0.0, np.random.default_rng(0))
+    np.testing.assert_array_equal(pairs.i, train_only.i)
+    np.testing.assert_array_equal(pairs.j, train_only.j)
+
+
+def test_a_holdout_missing_one_attributes_end_compares_the_others():
+    rng = np.random.default_rng(5)
+    ends = sample_ends(rng, 200, 2)
+    ends[150:, 1] = 1  # the held-out meshes are all at the top of attribute 1
+    attrs = sample_at_ends(rng, ends)
+    split = np.array([TRAIN] * 150 + [HOLDOUT] * 50, np.uint8)
+    pairs = make_pairs(ends, attrs, split, 100, 0.2, 0.0, np.random.default_rng(1))
+    held = pairs.split == HOLDOUT
+    assert held.sum() == 20
+    assert (pairs.labels[held, 0] >= 0).all() and (pairs.labels[held, 1] == -1).all()
+
+
+def test_nothing_to_draw_names_the_flag():
+    ends = np.array([[1], [-1], [1], [1]], np.int8)
+    attrs = np.arange(4, dtype=float)[:, None]
+    with pytest.raises(SourceError, match=r"training meshes \(1\).*--meshes"):
+        make_pairs(ends, attrs, np.array([0, 1, 1, 1], np.uint8), 4, 0.5, 0.0,
+                   np.random.default_rng(0))  # fmt: skip
+    with pytest.raises(SourceError, match=r"any of the 1 pairs.*--meshes.*--pairs"):
+        make_pairs(ends, attrs, np.array([1, 0, 1, 1], np.uint8), 1, 0.9, 0.0,
+                   np.random.default_rng(0))  # fmt: skip

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from collections.abc import Sequence
 
 
@@ -22,7 +23,7 @@ def _parse_options(items: Sequence[str]) -> dict:
 
 
 def _cmd_prepare(args: argparse.Namespace) -> int:
-    from rank3dgan.data import prepare_dataset, summary
+    from rank3dgan.data import DatasetWarning, prepare_dataset, summary
 
     options = _parse_options(args.option)
     for key, value in (
@@ -40,23 +41,32 @@ def _cmd_prepare(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(f"\rprepare: {done}/{total} meshes", end="", file=sys.stderr, flush=True)
 
-    ds = prepare_dataset(
-        args.source,
-        args.out,
-        n_meshes=args.meshes,
-        n_pairs=args.pairs,
-        attributes=args.attributes,
-        holdout=args.holdout,
-        label_noise=args.label_noise,
-        seed=args.seed,
-        chart_size=args.chart_size,
-        source_options=options,
-        overwrite=args.overwrite,
-        batch=args.batch,
-        progress=progress,
-    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DatasetWarning)
+        ds = prepare_dataset(
+            args.source,
+            args.out,
+            n_meshes=args.meshes,
+            n_pairs=args.pairs,
+            attributes=args.attributes,
+            holdout=args.holdout,
+            label_noise=args.label_noise,
+            seed=args.seed,
+            chart_size=args.chart_size,
+            source_options=options,
+            overwrite=args.overwrite,
+            batch=args.batch,
+            progress=progress,
+        )
     if not args.quiet:
         print(file=sys.stderr)
+    for warning in caught:  # ours as one line each, any other as Python shows it
+        if issubclass(warning.category, DatasetWarning):
+            print(f"rank3dgan: warning: {warning.message}", file=sys.stderr)
+        else:
+            warnings.showwarning(
+                warning.message, warning.category, warning.filename, warning.lineno
+            )
     print(summary(ds))
     return 0
 

@@ -1,7 +1,7 @@
 """Data layer: mesh sources, pairwise comparisons and the dataset directory (DESIGN.md §3)."""
 
 from rank3dgan.data.dataset import Dataset, load_dataset
-from rank3dgan.data.errors import DatasetError, SourceError
+from rank3dgan.data.errors import DatasetError, DatasetWarning, SourceError
 from rank3dgan.data.pairs import Pairs
 from rank3dgan.data.prepare import prepare_dataset, summary
 from rank3dgan.data.registry import get_source, source_names
@@ -10,6 +10,7 @@ from rank3dgan.data.source import MeshSource, Structure, Template
 __all__ = [
     "Dataset",
     "DatasetError",
+    "DatasetWarning",
     "MeshSource",
     "Pairs",
     "SourceError",

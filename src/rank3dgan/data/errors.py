@@ -10,3 +10,7 @@ class DatasetError(ValueError):
 
 class SourceError(ValueError):
     """A mesh source was asked for something it cannot give (unknown attribute, bad option)."""
+
+
+class DatasetWarning(UserWarning):
+    """A dataset was written with less than asked (e.g. fewer held-out pairs than requested)."""

@@ -3,16 +3,18 @@
 Labels follow the paper's multi-attribute ranking loss (eq. m-rank): per pair and attribute,
 1 = mesh i has more, 0 = i has less, −1 = not compared. Pairs are drawn from opposite ends of
 every ranked attribute where the data allow it (the paper's appendix samples all ranked
-components at once), otherwise from opposite ends of one attribute.
+components at once), otherwise from opposite ends of one attribute. A small held-out split may
+allow fewer pairs than asked: it gets every pair it allows, and a `DatasetWarning` says so.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-from rank3dgan.data.errors import SourceError
+from rank3dgan.data.errors import DatasetWarning, SourceError
 
 TRAIN, HOLDOUT = 0, 1
 
@@ -68,6 +70,38 @@ def label_pairs(
     return labels
 
 
+def _end_codes(ends: np.ndarray) -> np.ndarray:
+    """(M, A) int8 ends -> (M,) int64 end pattern, bit a set where attribute a is at the top."""
+    return ((ends > 0).astype(np.int64) << np.arange(ends.shape[1])).sum(axis=1)
+
+
+def _drawable_codes(ends: np.ndarray) -> list[tuple[int, int]]:
+    """The pairs of end patterns (a < b) that `sample_pairs` can draw a pair from.
+
+    Mesh i's partner is at the opposite end of every attribute when some mesh is (pattern
+    ``~a``), else at the opposite end of one attribute (any other pattern); a pair of
+    patterns is drawable from either side.
+    """
+    full = (1 << ends.shape[1]) - 1
+    present = {int(c) for c in np.unique(_end_codes(ends))}
+    return [
+        (a, b)
+        for a in sorted(present)
+        for b in sorted(present)
+        if a < b and (b == full ^ a or full ^ a not in present or full ^ b not in present)
+    ]
+
+
+def count_drawable_pairs(ends: np.ndarray) -> int:
+    """How many distinct unordered pairs `sample_pairs` can draw among meshes with these ends.
+
+    Args:
+        ends: (M, A) int8 ends (+1 / −1) of the candidate meshes.
+    """
+    sizes = dict(zip(*np.unique(_end_codes(ends), return_counts=True), strict=True))
+    return int(sum(int(sizes[a]) * int(sizes[b]) for a, b in _drawable_codes(ends)))
+
+
 def sample_pairs(
     ends: np.ndarray,
     attributes: np.ndarray,
@@ -80,8 +114,9 @@ def sample_pairs(
 
     For each pair, mesh i is uniform among the candidates and j is drawn among the candidates
     at the opposite end of every attribute; if there is none, among those at the opposite end of
-    one random attribute. Order is random (i is the "more" mesh about half the time). Unordered
-    pairs are distinct unless the candidates cannot give enough.
+    one random attribute that has both ends among the candidates. Order is random (i is the
+    "more" mesh about half the time). Unordered pairs are distinct unless the candidates cannot
+    give enough (`count_drawable_pairs`).
 
     Args:
         ends: (N, A) int8 ends (+1 / −1) of the ranked attributes.
@@ -91,20 +126,24 @@ def sample_pairs(
 
     Returns:
         i (P,), j (P,) int64 and labels (P, A) int8.
+
+    Raises:
+        SourceError: P > 0 and no attribute has both ends among the candidates.
     """
     if n_pairs == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, ends.shape[1]), np.int8)
     e = ends[candidates]
     n_attr = ends.shape[1]
-    if not all((e[:, a] > 0).any() and (e[:, a] < 0).any() for a in range(n_attr)):
+    covered = np.flatnonzero((e > 0).any(axis=0) & (e < 0).any(axis=0))  # attributes with both ends
+    if len(covered) == 0:
         raise SourceError(
-            f"cannot draw pairs: {len(candidates)} meshes do not cover both ends of every "
-            "attribute; use more meshes"
+            f"cannot draw pairs: the meshes ({len(candidates)}) do not cover both ends of any "
+            "attribute; use more meshes (--meshes)"
         )
-    code = ((e > 0).astype(np.int64) << np.arange(n_attr)).sum(axis=1)  # (M,) end pattern
+    code = _end_codes(e)  # (M,) end pattern
     full = (1 << n_attr) - 1
     by_code = {int(c): candidates[code == c] for c in np.unique(code)}
-    by_end = {(a, s): candidates[e[:, a] == s] for a in range(n_attr) for s in (-1, 1)}
+    by_end = {(a, s): candidates[e[:, a] == s] for a in covered for s in (-1, 1)}
     seen: set[tuple[int, int]] = set()
     out_i = np.empty(n_pairs, np.int64)
     out_j = np.empty(n_pairs, np.int64)
@@ -114,7 +153,7 @@ def sample_pairs(
             i = int(candidates[k])
             pool = by_code.get(full ^ int(code[k]))
             if pool is None:
-                a = int(rng.integers(n_attr))
+                a = int(covered[rng.integers(len(covered))])
                 pool = by_end[(a, -int(e[k, a]))]
             j = int(pool[rng.integers(len(pool))])
             key = (min(i, j), max(i, j))
@@ -124,6 +163,35 @@ def sample_pairs(
         out_i[p], out_j[p] = i, j
     compared = ends[out_i] == -ends[out_j]
     return out_i, out_j, label_pairs(attributes, out_i, out_j, compared)
+
+
+def all_drawable_pairs(
+    ends: np.ndarray, attributes: np.ndarray, candidates: np.ndarray, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every distinct pair `sample_pairs` could draw among the candidates, in random order.
+
+    Args:
+        ends: (N, A) int8 ends.
+        attributes: (N, A) ground truth.
+        candidates: (M,) mesh indices.
+
+    Returns:
+        i (P,), j (P,) int64 and labels (P, A) int8, P = `count_drawable_pairs`.
+    """
+    e = ends[candidates]
+    code = _end_codes(e)
+    if count_drawable_pairs(e) == 0:  # (and no random draws, so the caller's stream is unchanged)
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, ends.shape[1]), np.int8)
+    parts = [
+        np.stack(np.meshgrid(candidates[code == a], candidates[code == b]), -1).reshape(-1, 2)
+        for a, b in _drawable_codes(e)
+    ]
+    ij = np.concatenate(parts)  # (P, 2)
+    ij = ij[rng.permutation(len(ij))]
+    swap = rng.random(len(ij)) < 0.5  # i is the "more" mesh about half the time
+    ij[swap] = ij[swap, ::-1]
+    i, j = ij[:, 0].astype(np.int64), ij[:, 1].astype(np.int64)
+    return i, j, label_pairs(attributes, i, j, ends[i] == -ends[j])
 
 
 def add_label_noise(
@@ -172,13 +240,41 @@ def make_pairs(
         The pairs, training pairs first.
     """
     n_hold = int(round(holdout * n_pairs))
-    parts = []
-    for s, count in ((TRAIN, n_pairs - n_hold), (HOLDOUT, n_hold)):
-        i, j, lab = sample_pairs(ends, attributes, np.flatnonzero(mesh_split == s), count, rng)
-        parts.append((i, j, lab, np.full(count, s, np.uint8)))
-    i, j, labels, split = (np.concatenate(x) for x in zip(*parts, strict=True))
+    n_train = n_pairs - n_hold
+    train, hold = np.flatnonzero(mesh_split == TRAIN), np.flatnonzero(mesh_split == HOLDOUT)
+    if n_train > 0 and not _covers_every_end(ends[train]):
+        raise SourceError(
+            f"cannot draw pairs: the training meshes ({len(train)}) do not cover both ends of "
+            "every attribute; use more meshes (--meshes)"
+        )
+    trained = sample_pairs(ends, attributes, train, n_train, rng)
+    available = count_drawable_pairs(ends[hold])
+    if n_hold < available:
+        held = sample_pairs(ends, attributes, hold, n_hold, rng)
+    else:  # the held-out meshes allow no more pairs than asked: take every one
+        held = all_drawable_pairs(ends, attributes, hold, rng)
+    if n_hold > available:
+        if n_train == 0 and available == 0:
+            raise SourceError(
+                f"cannot draw any of the {n_pairs} pairs asked: the held-out meshes ({len(hold)}) "
+                "do not cover both ends of any attribute; use more meshes (--meshes) or more "
+                "pairs (--pairs)"
+            )
+        warnings.warn(
+            f"the held-out meshes ({len(hold)}) allow {available} of the {n_hold} held-out "
+            f"pairs asked, so the dataset has {available} (more meshes, --meshes, give more)",
+            DatasetWarning,
+            stacklevel=2,
+        )
+    i, j, labels = (np.concatenate(x) for x in zip(trained, held, strict=True))
+    split = np.repeat(np.array([TRAIN, HOLDOUT], np.uint8), [len(trained[0]), len(held[0])])
     labels, flipped = add_label_noise(labels, split == TRAIN, label_noise, rng)
     return Pairs(i, j, labels, split, flipped)
+
+
+def _covers_every_end(ends: np.ndarray) -> bool:
+    """Whether every attribute has meshes at both ends: ends (M, A)."""
+    return bool(((ends > 0).any(axis=0) & (ends < 0).any(axis=0)).all())
 
 
 def split_given_pairs(

@@ -167,7 +167,7 @@ def _cli_args(data: Path, run: Path, steps: int, overrides: dict) -> list[str]:
     return args
 
 
-def test_killed_run_resumes_to_the_same_step_count(datasets, tmp_path):
+def test_killed_run_resumes_to_the_same_step_count(datasets, tmp_path, capsys):
     run = tmp_path / "run"
     overrides = shrunk("cpu-body", checkpoint_every=1, eval_every=1000, encoder_steps=0)
     cmd = [sys.executable, "-m", "rank3dgan", *_cli_args(datasets["lite"], run, 500, overrides)]
@@ -189,6 +189,8 @@ def test_killed_run_resumes_to_the_same_step_count(datasets, tmp_path):
     final = killed_at + 2
     assert cli_main([*_cli_args(datasets["lite"], run, final, overrides), "--resume"]) == 0
     assert read_checkpoint(ckpt)["step"] == final
+    last = capsys.readouterr().out.splitlines()[-1]  # the final line covers both phases
+    assert last.startswith(f"wrote {ckpt}: {final} GAN + 0 encoder steps in ")
     assert not list(run.glob(".checkpoint-last.pt.*"))
     steps = [json.loads(x)["step"] for x in (run / "log.jsonl").read_text().splitlines()]
     assert steps == sorted(steps) and steps[-1] == final

@@ -11,7 +11,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     overrides = parse_overrides(args.set or [])
     if args.encoder_steps is not None:
         overrides["encoder_steps"] = args.encoder_steps
-    path = train(
+    train(  # prints the final line: the checkpoint, GAN and encoder steps, time
         args.preset,
         args.data,
         args.out,
@@ -21,8 +21,6 @@ def _cmd_train(args: argparse.Namespace) -> int:
         overrides=overrides,
         dry_run=args.dry_run,
     )
-    if not args.dry_run:
-        print(f"wrote {path}")
     return 0
 
 

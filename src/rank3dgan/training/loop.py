@@ -371,7 +371,9 @@ def train(
         return out
 
     # -- 4. GAN phase -------------------------------------------------------------------------
-    log = RunLog(run_dir, total, step, proc.main, progress)
+    phases = {"GAN": total, "encoder": config.encoder_steps}
+    log = RunLog(run_dir, phases, {"GAN": step, "encoder": encoder_step}, proc.main, progress)
+    log.begin("GAN")
     tick, tick_step = time.perf_counter(), step
     metrics: dict[str, float] = {}
     while step < total:
@@ -481,11 +483,11 @@ def train(
             values[f"calibration/low/{a}"] = float(calibration.low[q])
             values[f"calibration/high/{a}"] = float(calibration.high[q])
         log.record(step, values)
-    log.close()
     checkpoint()
 
     # -- 5. encoder phase ---------------------------------------------------------------------
-    log = RunLog(run_dir, config.encoder_steps, encoder_step, proc.main, progress)
+    log.begin("encoder")
+    values = {}
     while encoder_step < config.encoder_steps:
         x = tuple(v for v in norm.normalize(data.raw(data.sample_meshes(b_local, gen_enc))) if
                   v is not None)  # fmt: skip
@@ -510,10 +512,12 @@ def train(
             if config.encoder_latent_weight > 0:
                 values["encoder/latent"] = loss_lat.item()
             log.record(step + encoder_step, values)
-        log.advance()
+        log.advance({k.split("/")[-1]: v for k, v in values.items()})
         if encoder_step % config.checkpoint_every == 0 or encoder_step == config.encoder_steps:
             checkpoint()
     log.close()
+    if proc.main:
+        print(f"wrote {ckpt_path}: {log.summary()}")
     distributed.barrier(proc)
     distributed.teardown(proc)
     return ckpt_path

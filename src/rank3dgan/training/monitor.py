@@ -17,26 +17,37 @@ from torch import Tensor
 
 
 class RunLog:
-    """Appends one JSON object per record to ``RUN/log.jsonl`` and mirrors scalars to
-    TensorBoard (``RUN/tensorboard``) when ``torch.utils.tensorboard`` imports.
+    """Appends one JSON object per record to ``RUN/log.jsonl``, mirrors scalars to TensorBoard
+    (``RUN/tensorboard``) when ``torch.utils.tensorboard`` imports, and shows one progress bar
+    over the whole run: the GAN steps, then the encoder steps, with the time left for both.
 
     Args:
         run_dir: the run directory.
-        total: steps of the phase, for the progress bar.
-        initial: steps already done (after a resume).
+        phases: steps of each phase in order, e.g. ``{"GAN": 1200, "encoder": 500}``.
+        done: steps of each phase already done (after a resume).
         enabled: False on non-zero ranks (everything becomes a no-op).
         progress: show a tqdm progress bar (if tqdm is installed and stderr is a terminal
             or ``progress`` is forced True).
     """
 
     def __init__(
-        self, run_dir: Path, total: int, initial: int = 0, enabled: bool = True, progress=None
+        self,
+        run_dir: Path,
+        phases: dict[str, int],
+        done: dict[str, int] | None = None,
+        enabled: bool = True,
+        progress: bool | None = None,
     ) -> None:
         self.enabled = enabled
         self.path = run_dir / "log.jsonl"
+        self.phases = dict(phases)
+        self.done = {name: (done or {}).get(name, 0) for name in phases}
+        self.seconds = dict.fromkeys(phases, 0.0)
+        self.phase: str | None = None
         self.writer = None
         self.bar = None
-        self.start = time.perf_counter()
+        self.show = False
+        self.start = self.phase_start = time.perf_counter()
         if not enabled:
             return
         try:
@@ -45,14 +56,32 @@ class RunLog:
             self.writer = SummaryWriter(str(run_dir / "tensorboard"))
         except ImportError:  # tensorboard not installed: JSON lines only
             self.writer = None
-        show = sys.stderr.isatty() if progress is None else progress
-        if show:
+        self.show = sys.stderr.isatty() if progress is None else progress
+
+    def begin(self, phase: str) -> None:
+        """Start counting the steps of ``phase``; the bar's label names it and what follows."""
+        self._stop_clock()
+        self.phase, self.phase_start = phase, time.perf_counter()
+        names = list(self.phases)
+        later = [f"{self.phases[n]} {n}" for n in names[names.index(phase) + 1 :]]
+        label = phase + (f" (then {', '.join(later)})" if later else "")
+        if self.bar is not None:
+            self.bar.set_description(label, refresh=False)
+            self.bar.set_postfix({})  # the last phase's losses
+        elif self.enabled and self.show:
             try:
                 from tqdm import tqdm
-
-                self.bar = tqdm(total=total, initial=initial, dynamic_ncols=True, unit="step")
             except ImportError:
-                self.bar = None
+                return
+            total, initial = sum(self.phases.values()), sum(self.done.values())
+            self.bar = tqdm(
+                total=total, initial=initial, desc=label, dynamic_ncols=True, unit="step"
+            )
+
+    def _stop_clock(self) -> None:
+        if self.phase is not None:
+            self.seconds[self.phase] += time.perf_counter() - self.phase_start
+            self.phase_start = time.perf_counter()
 
     def record(self, step: int, values: dict[str, Any]) -> None:
         """Write one record (scalars, lists or strings) for ``step``."""
@@ -68,17 +97,39 @@ class RunLog:
                     self.writer.add_scalar(key, value, step)
 
     def advance(self, postfix: dict[str, float] | None = None) -> None:
-        """Move the progress bar one step, showing ``postfix`` (losses, accuracy)."""
+        """Count one step of the current phase and move the bar, showing ``postfix`` (losses,
+        accuracy)."""
+        if self.phase is not None:
+            self.done[self.phase] += 1
         if self.bar is not None:
             self.bar.update(1)
             if postfix:
                 self.bar.set_postfix({k: f"{v:.3g}" for k, v in postfix.items()}, refresh=False)
 
+    def summary(self) -> str:
+        """What the run did, phase by phase: ``"4 GAN + 300 encoder steps in 9m12s (GAN 5s,
+        encoder 9m07s)"`` (times of this process; a resumed run counts its own)."""
+        self._stop_clock()
+        steps = " + ".join(f"{self.done[n]} {n}" for n in self.phases)
+        times = ", ".join(f"{n} {_duration(self.seconds[n])}" for n in self.phases)
+        return f"{steps} steps in {_duration(sum(self.seconds.values()))} ({times})"
+
     def close(self) -> None:
+        self._stop_clock()
         if self.bar is not None:
             self.bar.close()
         if self.writer is not None:
             self.writer.close()
+
+
+def _duration(seconds: float) -> str:
+    """``5s``, ``9m07s``, ``1h02m``."""
+    seconds = round(seconds)
+    if seconds < 60:
+        return f"{seconds}s"
+    if seconds < 3600:
+        return f"{seconds // 60}m{seconds % 60:02d}s"
+    return f"{seconds // 3600}h{seconds % 3600 // 60:02d}m"
 
 
 def _plain(value: Any) -> Any:

@@ -70,6 +70,11 @@ def label_pairs(
     return labels
 
 
+def _two_ended(ends: np.ndarray) -> np.ndarray:
+    """(M, A) int8 ends -> (A,) bool: which attributes have meshes at both ends."""
+    return (ends > 0).any(axis=0) & (ends < 0).any(axis=0)
+
+
 def _end_codes(ends: np.ndarray) -> np.ndarray:
     """(M, A) int8 ends -> (M,) int64 end pattern, bit a set where attribute a is at the top."""
     return ((ends > 0).astype(np.int64) << np.arange(ends.shape[1])).sum(axis=1)
@@ -134,7 +139,7 @@ def sample_pairs(
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, ends.shape[1]), np.int8)
     e = ends[candidates]
     n_attr = ends.shape[1]
-    covered = np.flatnonzero((e > 0).any(axis=0) & (e < 0).any(axis=0))  # attributes with both ends
+    covered = np.flatnonzero(_two_ended(e))
     if len(covered) == 0:
         raise SourceError(
             f"cannot draw pairs: the meshes ({len(candidates)}) do not cover both ends of any "
@@ -242,7 +247,7 @@ def make_pairs(
     n_hold = int(round(holdout * n_pairs))
     n_train = n_pairs - n_hold
     train, hold = np.flatnonzero(mesh_split == TRAIN), np.flatnonzero(mesh_split == HOLDOUT)
-    if n_train > 0 and not _covers_every_end(ends[train]):
+    if n_train > 0 and not _two_ended(ends[train]).all():
         raise SourceError(
             f"cannot draw pairs: the training meshes ({len(train)}) do not cover both ends of "
             "every attribute; use more meshes (--meshes)"
@@ -270,11 +275,6 @@ def make_pairs(
     split = np.repeat(np.array([TRAIN, HOLDOUT], np.uint8), [len(trained[0]), len(held[0])])
     labels, flipped = add_label_noise(labels, split == TRAIN, label_noise, rng)
     return Pairs(i, j, labels, split, flipped)
-
-
-def _covers_every_end(ends: np.ndarray) -> bool:
-    """Whether every attribute has meshes at both ends: ends (M, A)."""
-    return bool(((ends > 0).any(axis=0) & (ends < 0).any(axis=0)).all())
 
 
 def split_given_pairs(

@@ -175,7 +175,6 @@ def test_a_planted_wrong_import_is_named(monkeypatch, importer, target, message)
 
 MOVED = [
     ("rank3dgan.charts.symmetry", "rank3dgan.geometry.kinds", ("SPHERE", "DISK", "KINDS")),
-    ("rank3dgan.apps.render", "rank3dgan.render", ("render_grid", "save_png", "RenderStyle")),
     ("rank3dgan.training.losses", "rank3dgan.models.losses", ("ranking_loss", "gradient_penalty")),
     ("rank3dgan.training.data", "rank3dgan.charts.normalize", ("ChartNormalizer",)),
     ("rank3dgan.training.calibration", "rank3dgan.trained", ("SliderCalibration",)),

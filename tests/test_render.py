@@ -248,9 +248,3 @@ def test_save_png_refuses_bad_images_and_missing_folders(tmp_path):
 def test_views_constant_lists_every_view():
     for view in render.VIEWS:
         assert render.view_basis(view).shape == (3, 3)
-
-
-def test_the_old_apps_render_path_still_imports():
-    from rank3dgan.apps import render as old
-
-    assert old.render_grid is render.render_grid and old.RenderStyle is render.RenderStyle

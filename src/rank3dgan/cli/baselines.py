@@ -6,25 +6,13 @@ import argparse
 import json
 import sys
 
-
-def _parse_set(items: list[str]) -> dict:
-    """KEY=VALUE strings -> dict; values are JSON where they parse (3, 0.5, true, [64, 32])."""
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--set wants KEY=VALUE, got {item!r}")
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
-    return out
+from rank3dgan.cli.options import key_values
 
 
 def _cmd_baseline_train(args: argparse.Namespace) -> int:
     from rank3dgan.baselines import resolve_config, train_baseline
 
-    overrides = _parse_set(args.set or [])
+    overrides = key_values(args.set or [], "--set")
     if args.steps is not None:
         overrides["steps"] = args.steps
     if args.dry_run:

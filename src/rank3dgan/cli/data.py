@@ -6,26 +6,14 @@ import argparse
 import json
 import sys
 import warnings
-from collections.abc import Sequence
 
-
-def _parse_options(items: Sequence[str]) -> dict:
-    options = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--option {item!r} must look like KEY=VALUE")
-        try:
-            options[key] = json.loads(value)
-        except json.JSONDecodeError:
-            options[key] = value
-    return options
+from rank3dgan.cli.options import key_values
 
 
 def _cmd_prepare(args: argparse.Namespace) -> int:
     from rank3dgan.data import DatasetWarning, prepare_dataset, summary
 
-    options = _parse_options(args.option)
+    options = key_values(args.option, "--option")
     for key, value in (
         ("path", args.path),
         ("structure", args.structure),

@@ -47,7 +47,7 @@ CARD_MINUTES = {  # models/README.md, "time" rows (one shared CPU thread)
 def load_system(path: str):  # noqa: ANN201
     """(model, kind, training minutes or None) of a Rank3DGAN or baseline checkpoint."""
     from rank3dgan.baselines import is_baseline, load_baseline
-    from rank3dgan.training import load_checkpoint
+    from rank3dgan.trained import load_checkpoint
 
     if is_baseline(path):
         model = load_baseline(path)
@@ -183,8 +183,8 @@ def table(rows: list[dict], slopes: dict[str, dict[str, float]] | None = None) -
 
 def figure(key: str, rows: list[dict]) -> Path | None:
     """One row per system: G(0, r) for r in R_VALUES, one camera and scale for all."""
-    from rank3dgan.apps.render import render_grid, save_png
     from rank3dgan.evaluation.systems import as_system
+    from rank3dgan.render import render_grid, save_png
 
     mine = [r for r in rows if r["dataset"] == key]
     if not mine:

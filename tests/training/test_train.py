@@ -26,7 +26,6 @@ from rank3dgan.training import (
     read_checkpoint,
     train,
 )
-from rank3dgan.training.data import ChartNormalizer
 
 QUICK = dict(
     latent_dim=8,
@@ -132,7 +131,7 @@ def test_preset_trains_saves_resumes_and_generates(preset, datasets, tmp_path):
 
 def _check_export(path: Path, model, z, r, tmp_path: Path) -> None:
     """A slim export is smaller and generates exactly what the full checkpoint does."""
-    from rank3dgan.training.checkpoint import export_model
+    from rank3dgan.trained import export_model
 
     slim = export_model(path, tmp_path / "slim.pt", {"command": "test"})
     assert slim.stat().st_size < path.stat().st_size
@@ -168,7 +167,7 @@ def _cli_args(data: Path, run: Path, steps: int, overrides: dict) -> list[str]:
     return args
 
 
-def test_killed_run_resumes_to_the_same_step_count(datasets, tmp_path):
+def test_killed_run_resumes_to_the_same_step_count(datasets, tmp_path, capsys):
     run = tmp_path / "run"
     overrides = shrunk("cpu-body", checkpoint_every=1, eval_every=1000, encoder_steps=0)
     cmd = [sys.executable, "-m", "rank3dgan", *_cli_args(datasets["lite"], run, 500, overrides)]
@@ -190,6 +189,8 @@ def test_killed_run_resumes_to_the_same_step_count(datasets, tmp_path):
     final = killed_at + 2
     assert cli_main([*_cli_args(datasets["lite"], run, final, overrides), "--resume"]) == 0
     assert read_checkpoint(ckpt)["step"] == final
+    last = capsys.readouterr().out.splitlines()[-1]  # the final line covers both phases
+    assert last.startswith(f"wrote {ckpt}: {final} GAN + 0 encoder steps in ")
     assert not list(run.glob(".checkpoint-last.pt.*"))
     steps = [json.loads(x)["step"] for x in (run / "log.jsonl").read_text().splitlines()]
     assert steps == sorted(steps) and steps[-1] == final
@@ -263,35 +264,6 @@ def test_overrides_parse_values():
     assert parsed == {**expected, "normalization": "per-mesh", "attributes": "weight"}
     with pytest.raises(TrainingError, match="KEY=VALUE"):
         parse_overrides(["oops"])
-
-
-def test_normalizers_invert_and_standardise():
-    g = torch.Generator().manual_seed(0)
-    charts = torch.randn(10, 3, 3, 8, 8, generator=g) * torch.tensor([1.0, 2.0, 3.0])[:, None,
-             None, None] + 5.0  # fmt: skip
-    dataset = ChartNormalizer.fit(charts, "dataset")
-    x, log_scale = dataset.normalize(charts)
-    assert log_scale is None
-    torch.testing.assert_close(dataset.denormalize(x), charts)
-    torch.testing.assert_close(x.mean(dim=(0, 3, 4)), torch.zeros(3, 3), atol=1e-5, rtol=0)
-    torch.testing.assert_close(x.std(dim=(0, 2, 3, 4), correction=0), torch.ones(3))
-    residual = ChartNormalizer.fit(charts, "residual")
-    x, log_scale = residual.normalize(charts)
-    assert log_scale is None and residual.mean.shape == (3, 3, 8, 8)
-    torch.testing.assert_close(residual.denormalize(x), charts)
-    torch.testing.assert_close(residual.mean, charts.mean(0))  # the mean chart, pixel by pixel
-    torch.testing.assert_close(residual.generator_offset, residual.mean / residual.std[:, None,
-                               None, None])  # fmt: skip
-    assert dataset.generator_offset is None
-    torch.testing.assert_close(x.mean(0), torch.zeros(3, 3, 8, 8), atol=1e-5, rtol=0)
-    torch.testing.assert_close(x.std(dim=(0, 2, 3, 4), correction=0), torch.ones(3))
-    per_mesh = ChartNormalizer.fit(charts, "per-mesh", global_scale=True)
-    x, log_scale = per_mesh.normalize(charts)
-    torch.testing.assert_close(x.mean(dim=(-1, -2)), torch.zeros(10, 3, 3), atol=1e-5, rtol=0)
-    torch.testing.assert_close(x.std(dim=(-1, -2, -3), correction=0), torch.ones(10, 3))
-    back = per_mesh.denormalize(x, log_scale) - per_mesh.mean[:, :, None, None]
-    own = charts - charts.mean(dim=(-1, -2), keepdim=True)
-    torch.testing.assert_close(back, own, atol=1e-4, rtol=1e-4)
 
 
 def test_two_gloo_processes_train_together(datasets, tmp_path):

@@ -176,7 +176,7 @@ def write_output(
             ``extra_meshes`` (e.g. the input mesh of edit, on the model's faces).
         record: latents.json content (its ``meshes[m]["file"]`` are set here).
     """
-    from rank3dgan.apps.render import render_grid, save_png
+    from rank3dgan.render import render_grid, save_png
 
     files = [f"{stem}.{fmt}" for stem in stems]
     for name, (v, f) in zip(files, meshes, strict=True):

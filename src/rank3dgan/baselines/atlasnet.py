@@ -34,7 +34,7 @@ from torch import Tensor, nn
 
 from rank3dgan.baselines.common import BaselineError, BaselineModel, score_levels, training_pairs
 from rank3dgan.geometry.pointcloud import surface_points
-from rank3dgan.training.losses import generator_ranking_loss, ranking_accuracy, ranking_loss
+from rank3dgan.models.losses import generator_ranking_loss, ranking_accuracy, ranking_loss
 
 BOX_MARGIN = 1.1
 """The box's half-extent over the training points' half-range: tanh never needs to saturate."""

@@ -24,7 +24,7 @@ from torch import Tensor, nn
 
 from rank3dgan.baselines.common import BaselineError, BaselineModel, training_pairs
 from rank3dgan.geometry.voxelize import occupancy_mesh, voxelize
-from rank3dgan.training.losses import (
+from rank3dgan.models.losses import (
     generator_ranking_loss,
     gradient_penalty,
     ranking_accuracy,

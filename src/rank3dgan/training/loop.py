@@ -23,20 +23,10 @@ import torch
 from torch.nn import functional as F
 
 from rank3dgan.atomic import atomic_path
+from rank3dgan.charts.normalize import ChartNormalizer
 from rank3dgan.data.dataset import load_dataset
 from rank3dgan.models.basis import LinearBasis
-from rank3dgan.training import distributed
-from rank3dgan.training.calibration import SliderCalibration, fit_calibration
-from rank3dgan.training.checkpoint import LAST, build_networks, read_checkpoint, save_checkpoint
-from rank3dgan.training.config import (
-    TrainConfig,
-    TrainingError,
-    apply_overrides,
-    config_to_dict,
-    get_preset,
-)
-from rank3dgan.training.data import ChartData, ChartNormalizer
-from rank3dgan.training.losses import (
+from rank3dgan.models.losses import (
     generator_ranking_loss,
     gradient_penalty,
     ranking_accuracy,
@@ -44,6 +34,20 @@ from rank3dgan.training.losses import (
     wgan_critic_loss,
     wgan_generator_loss,
 )
+from rank3dgan.trained.calibration import SliderCalibration
+from rank3dgan.trained.checkpoint import LAST, read_checkpoint, save_checkpoint
+from rank3dgan.trained.config import (
+    TrainConfig,
+    TrainingError,
+    apply_overrides,
+    config_to_dict,
+    model_config_from_dict,
+)
+from rank3dgan.trained.model import build_networks
+from rank3dgan.training import distributed
+from rank3dgan.training.calibration import fit_calibration
+from rank3dgan.training.config import get_preset
+from rank3dgan.training.data import ChartData
 from rank3dgan.training.monitor import RunLog, render_sweep, sweep_metrics
 
 RESUMABLE = ("steps", "epochs", "encoder_steps", "log_every", "eval_every", "sample_every",
@@ -249,8 +253,6 @@ def train(
 
     # -- 3. models, optimizers, RNG -----------------------------------------------------------
     torch.manual_seed(config.seed)  # same initial weights in every process
-    from rank3dgan.training.config import model_config_from_dict
-
     model_cfg = model_config_from_dict(resolved["model_config"])
     G, D, E = build_networks(model_cfg, dataset.structure, normalizer, dev, basis, data.sampling)
     G_ema = copy.deepcopy(G).eval().requires_grad_(False)
@@ -369,7 +371,9 @@ def train(
         return out
 
     # -- 4. GAN phase -------------------------------------------------------------------------
-    log = RunLog(run_dir, total, step, proc.main, progress)
+    phases = {"GAN": total, "encoder": config.encoder_steps}
+    log = RunLog(run_dir, phases, {"GAN": step, "encoder": encoder_step}, proc.main, progress)
+    log.begin("GAN")
     tick, tick_step = time.perf_counter(), step
     metrics: dict[str, float] = {}
     while step < total:
@@ -479,11 +483,11 @@ def train(
             values[f"calibration/low/{a}"] = float(calibration.low[q])
             values[f"calibration/high/{a}"] = float(calibration.high[q])
         log.record(step, values)
-    log.close()
     checkpoint()
 
     # -- 5. encoder phase ---------------------------------------------------------------------
-    log = RunLog(run_dir, config.encoder_steps, encoder_step, proc.main, progress)
+    log.begin("encoder")
+    values = {}
     while encoder_step < config.encoder_steps:
         x = tuple(v for v in norm.normalize(data.raw(data.sample_meshes(b_local, gen_enc))) if
                   v is not None)  # fmt: skip
@@ -508,10 +512,12 @@ def train(
             if config.encoder_latent_weight > 0:
                 values["encoder/latent"] = loss_lat.item()
             log.record(step + encoder_step, values)
-        log.advance()
+        log.advance({k.split("/")[-1]: v for k, v in values.items()})
         if encoder_step % config.checkpoint_every == 0 or encoder_step == config.encoder_steps:
             checkpoint()
     log.close()
+    if proc.main:
+        print(f"wrote {ckpt_path}: {log.summary()}")
     distributed.barrier(proc)
     distributed.teardown(proc)
     return ckpt_path

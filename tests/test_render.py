@@ -1,4 +1,4 @@
-"""Tests of the headless mesh renderer (rank3dgan.apps.render)."""
+"""Tests of the headless mesh renderer (rank3dgan.render)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import pytest
 import trimesh
 from PIL import Image
 
-from rank3dgan.apps import render
-from rank3dgan.apps.render import (
+from rank3dgan import render
+from rank3dgan.render import (
     RenderStyle,
     rasterize_triangles,
     render_grid,

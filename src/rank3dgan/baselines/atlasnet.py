@@ -32,7 +32,13 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from rank3dgan.baselines.common import BaselineError, BaselineModel, score_levels, training_pairs
+from rank3dgan.baselines.common import (
+    BaselineError,
+    BaselineModel,
+    score_levels,
+    state_part,
+    training_pairs,
+)
 from rank3dgan.geometry.pointcloud import surface_points
 from rank3dgan.models.losses import generator_ranking_loss, ranking_accuracy, ranking_loss
 
@@ -468,10 +474,6 @@ def train_atlasnet(
 # --- the loaded model ----------------------------------------------------------------------
 
 
-def _part(state: dict[str, Tensor], prefix: str) -> dict[str, Tensor]:
-    return {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
-
-
 class AtlasNetModel(BaselineModel):
     """A loaded AtlasNet baseline: meshes of K triangulated patches, their own topology.
 
@@ -489,23 +491,20 @@ class AtlasNetModel(BaselineModel):
         record: dict[str, Any],
         device: str | torch.device = "cpu",
     ) -> None:
-        self.device = torch.device(device)
+        super().__init__(attribute_names, config, record, device)
         self.settings = atlasnet_config(config)
-        self.attribute_names = tuple(attribute_names)
         self.encoder, self.decoder, self.ranker = build_networks(
             self.settings, len(attribute_names)
         )
         for prefix, net in (("encoder.", self.encoder), ("decoder.", self.decoder),
                             ("ranker.", self.ranker)):  # fmt: skip
-            net.load_state_dict(_part(state, prefix))
+            net.load_state_dict(state_part(state, prefix))
             net.to(self.device).eval().requires_grad_(False)
         s = {k: v.to(self.device) for k, v in state.items() if "." not in k}
         self.box_centre, self.box_half = s["box_centre"], s["box_half"]
         self.code_mean, self.code_chol = s["code_mean"], s["code_chol"]
         self.real_scores = s["real_scores"]
         self.latent_dim = self.settings.bottleneck
-        self.config = dict(config)
-        self.record = dict(record)
         self.step = int(record.get("ranker_steps", 0)) + int(record.get("steps", 0))
         g, k = self.settings.grid, self.settings.patches
         self.faces = patch_mesh(np.zeros((k, g * g, 3), dtype=np.float32))[1]

@@ -27,6 +27,7 @@ import torch
 from torch import Tensor
 
 from rank3dgan.atomic import atomic_path
+from rank3dgan.models.latents import draw_latents
 
 FORMAT = "rank3dgan-baseline"
 VERSION = 1
@@ -167,8 +168,27 @@ def score_levels(scores: Tensor, values: Tensor) -> Tensor:
     return out
 
 
+def state_part(state: dict[str, Tensor], prefix: str) -> dict[str, Tensor]:
+    """The entries of a flat state dict under ``prefix``, with the prefix removed (one
+    network's ``state_dict``)."""
+    return {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
+
+
 class BaselineModel(ABC):
-    """The interface of a loaded baseline (subclasses set the fields and ``mesh_list``)."""
+    """The interface of a loaded baseline (subclasses build their networks and define
+    ``mesh_list``)."""
+
+    def __init__(
+        self,
+        attribute_names: tuple[str, ...],
+        config: dict[str, Any],
+        record: dict[str, Any],
+        device: str | torch.device = "cpu",
+    ) -> None:
+        self.device = torch.device(device)
+        self.attribute_names = tuple(attribute_names)
+        self.config = dict(config)
+        self.record = dict(record)
 
     kind: str = ""
     attribute_names: tuple[str, ...] = ()
@@ -187,8 +207,7 @@ class BaselineModel(ABC):
 
     def sample_latents(self, count: int, seed: int | None = None) -> Tensor:
         """``count`` codes z ~ N(0, I), shape (count, latent_dim), drawn as Rank3DGAN's are."""
-        g = torch.Generator().manual_seed(seed) if seed is not None else None
-        return torch.randn(count, self.latent_dim, generator=g).to(self.device)
+        return draw_latents(count, self.latent_dim, seed, self.device)
 
     def _r(self, z: Tensor, r: Tensor | float | None) -> Tensor:
         """r in any broadcastable form -> (B, A) on ``device``."""

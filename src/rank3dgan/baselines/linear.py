@@ -237,17 +237,14 @@ class LinearSlider(BaselineModel):
         record: dict[str, Any],
         device: str | torch.device = "cpu",
     ) -> None:
-        self.device = torch.device(device)
+        super().__init__(attribute_names, config, record, device)
         s = {k: v.to(self.device) for k, v in state.items()}
         self.mean, self.basis, self.std = s["mean"], s["basis"], s["std"]
         self.rankers, self.directions = s["rankers"], s["directions"]
         self.real_scores = s["real_scores"]
         self.faces = s["faces"].cpu().numpy()
         self.template_verts = s["template_verts"].double().cpu().numpy()
-        self.attribute_names = tuple(attribute_names)
         self.latent_dim = int(self.basis.shape[0])
-        self.config = dict(config)
-        self.record = dict(record)
         self.step = 0
         self.refine_steps = 0
 

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from rank3dgan.baselines.common import BaselineError, BaselineModel, training_pairs
+from rank3dgan.baselines.common import BaselineError, BaselineModel, state_part, training_pairs
 from rank3dgan.geometry.voxelize import occupancy_mesh, voxelize
 from rank3dgan.models.losses import (
     generator_ranking_loss,
@@ -267,10 +267,6 @@ def _holdout_accuracy(dataset: Any, D: VoxelCritic, grids: Tensor, dev: torch.de
     return {name: float(a) for name, a in zip(dataset.attribute_names, acc.tolist(), strict=True)}
 
 
-def _split_state(state: dict[str, Tensor], prefix: str) -> dict[str, Tensor]:
-    return {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
-
-
 class VoxelModel(BaselineModel):
     """A loaded voxel baseline; meshes have their own topology (marching cubes)."""
 
@@ -285,17 +281,14 @@ class VoxelModel(BaselineModel):
         record: dict[str, Any],
         device: str | torch.device = "cpu",
     ) -> None:
-        self.device = torch.device(device)
-        self.attribute_names = tuple(attribute_names)
-        self.config = dict(config)
-        self.record = dict(record)
+        super().__init__(attribute_names, config, record, device)
         cfg = voxel_config(config)
         self.latent_dim = cfg.latent_dim
         self.step = cfg.steps
         self.generator = VoxelGenerator(cfg.latent_dim, self.num_attributes, cfg.widths)
-        self.generator.load_state_dict(_split_state(state, "generator."))
+        self.generator.load_state_dict(state_part(state, "generator."))
         self.critic = VoxelCritic(self.num_attributes, cfg.widths)
-        self.critic.load_state_dict(_split_state(state, "critic."))
+        self.critic.load_state_dict(state_part(state, "critic."))
         self.generator.to(self.device).eval()
         self.critic.to(self.device).eval()
         self.box_lo = state["box_lo"].numpy()

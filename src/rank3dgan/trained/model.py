@@ -21,6 +21,7 @@ from rank3dgan.geometry.torch_ops import lift_charts, sample_charts, to_torch_sp
 from rank3dgan.models import Critic, Encoder, Generator, LandmarkStructure
 from rank3dgan.models.basis import BasisGenerator, LinearBasis
 from rank3dgan.models.config import ModelConfig
+from rank3dgan.models.latents import draw_latents
 from rank3dgan.trained.calibration import SliderCalibration
 from rank3dgan.trained.checkpoint import read_checkpoint
 from rank3dgan.trained.config import (
@@ -119,8 +120,7 @@ class TrainedModel:
 
     def sample_latents(self, count: int, seed: int | None = None) -> Tensor:
         """``count`` codes z ~ N(0, I), shape (count, latent_dim); reproducible with a seed."""
-        g = torch.Generator().manual_seed(seed) if seed is not None else None
-        return torch.randn(count, self.latent_dim, generator=g).to(self.device)
+        return draw_latents(count, self.latent_dim, seed, self.device)
 
     def _r(self, z: Tensor, r: Tensor | float | None) -> Tensor:
         """The user's r (any broadcastable form) -> G's r, (B, A)."""

@@ -52,3 +52,9 @@ def test_chamfer_nearest_finds_the_brute_force_answer():
     # radius steps between the spheres.
     assert (fast < 5).all()
     assert chamfer_nearest([(np.zeros((0, 3)), np.zeros((0, 3)))], refs)[0] != 0
+
+
+def test_arm_measures_are_nan_where_no_body_is_found():
+    blob = trimesh.creation.icosphere(2, radius=0.01)  # a few 2 cm cells: nothing to search
+    m = shape_measures([(blob.vertices, blob.faces)], arms=True)
+    assert np.isfinite(m["volume"][0]) and np.isnan(m["arm_angle"][0])

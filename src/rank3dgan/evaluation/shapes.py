@@ -103,6 +103,8 @@ def arm_landmarks(
     if up != 2:
         raise ValueError("arm landmarks assume z up")
     inside = np.argwhere(occ)  # (C, 3)
+    if len(inside) < 8:
+        raise ValueError("the occupancy grid is (nearly) empty: no body to find arms on")
     z_cells = inside[:, 2]
     soles = inside[z_cells <= z_cells.min() + 1]
     cost = np.where(occ, 1.0, np.inf)
@@ -114,10 +116,12 @@ def arm_landmarks(
     finite = np.isfinite(g)
     left = finite & (centre[:, 0] > x_mid)
     right = finite & (centre[:, 0] < x_mid)
-    hand_left = centre[np.flatnonzero(left)[np.argmax(g[left])]]
-    hand_right = centre[np.flatnonzero(right)[np.argmax(g[right])]]
     midline = finite & (np.abs(centre[:, 0] - x_mid) < 2 * cell)
     direct = midline & (g * cell - (centre[:, 2] - centre[:, 2].min()) < 0.15)
+    if not (left.any() and right.any() and direct.any()):
+        raise ValueError("no hand on one side or no head on the midline reachable from the soles")
+    hand_left = centre[np.flatnonzero(left)[np.argmax(g[left])]]
+    hand_right = centre[np.flatnonzero(right)[np.argmax(g[right])]]
     top = centre[np.flatnonzero(direct)[np.argmax(centre[direct, 2])]]
     sole = float(centre[:, 2].min() - cell / 2)
     neck_z = sole + neck_ratio * (top[2] + cell / 2 - sole)
@@ -154,7 +158,8 @@ def shape_measures(
         cell: occupancy cell for the arm landmarks (and open-surface volumes: cell / 2).
 
     Returns:
-        name -> (M,) float64; NaN for an empty mesh.
+        name -> (M,) float64; NaN for an empty mesh (and the arm measures NaN where no hands
+        or head can be found).
     """
     names = ["height", "width", "depth", "volume"] + (["arm_angle", "arm_length"] if arms else [])
     out = {name: np.full(len(meshes), np.nan) for name in names}
@@ -167,7 +172,10 @@ def shape_measures(
         out["volume"][m] = mesh_volume_litres(v, faces, cell / 2)
         if arms:
             occ, lo = occupancy(v, faces, cell)
-            lm = arm_landmarks(occ, lo, cell, neck_ratio)
+            try:
+                lm = arm_landmarks(occ, lo, cell, neck_ratio)
+            except ValueError:  # not a body the arms can be found on: NaN, counted as such
+                continue
             out["arm_angle"][m], out["arm_length"][m] = arm_measures(
                 lm["hand_left"], lm["hand_right"], lm["neck"]
             )

@@ -10,7 +10,7 @@ per dataset and system wins): ``evaluate_system``'s effect and leakage on the ou
 the Chamfer nearest-real ratio on 10k surface points, the training time (baselines: their
 record; Rank3DGAN: the model card's), generation time per mesh and the file size. ``--table``
 writes ``compare.md`` and one interpolation figure per dataset (``compare.png`` for the body
-weight): a row per system, r = -1 ... 1, each system's most typical code z = 0 (a z is not
+weight): a row per system, r = -1 ... 1, each system's own z drawn with seed 0 (a z is not
 shared across systems).
 """
 
@@ -37,6 +37,9 @@ DATASETS = {
 }
 FIGURE = {"lite": "compare.png", "arms": "compare-arms.png", "face": "compare-face.png"}
 R_VALUES = (-1.0, -0.5, 0.0, 0.5, 1.0)
+FIGURE_SEED = 0
+"""Each system's figure row uses its own z drawn with this seed (a typical sample: z = 0, the
+mode, is atypical for a generator trained on N(0, I) draws and leaves the voxel GAN empty)."""
 CARD_MINUTES = {  # models/README.md, "time" rows (one shared CPU thread)
     "body-weight-cpu.pt": 39.3,
     "face-happy-cpu.pt": 25.0,
@@ -190,15 +193,14 @@ def figure(key: str, rows: list[dict]) -> Path | None:
     if not mine:
         return None
     meshes, labels = [], []
-    attr = DATASETS[key]["attribute"]
     for r in mine:
         model, _, _ = load_system(r["checkpoint"])
         system = as_system(model)
-        z = torch.zeros(len(R_VALUES), system.sample_latents(1, seed=0).shape[1])
+        z = system.sample_latents(1, seed=FIGURE_SEED).expand(len(R_VALUES), -1)
         rr = torch.tensor(R_VALUES)[:, None]
         for (v, f), value in zip(system.mesh_list(z, rr), R_VALUES, strict=True):
             meshes.append((v, f))
-            labels.append(f"{r['system']} {attr}={value:+.1f}")
+            labels.append(f"{r['system']} r={value:+.1f}")
     image = render_grid(
         [v for v, _ in meshes], [f for _, f in meshes], rows=len(mine), cols=len(R_VALUES),
         labels=labels, views=("front",), size=160,
@@ -223,7 +225,8 @@ of the attribute's measure when the real attribute changes: the leakage a slider
 the data exactly would show (heavier bodies are deeper, too). mean-FID needs charts: it is
 the Rank3DGAN model card's number and not measured for the baselines. Train minutes: one CPU
 thread on the shared 2-core machine (Rank3DGAN: its model card). The figure rows use each
-system's most typical code, z = 0.
+system's own z drawn with seed 0: a typical sample, not the same z (the systems' codes differ).
+Voxel on anny-arms has no effect: its bodies are fragments in which no hands can be found.
 """
 
 

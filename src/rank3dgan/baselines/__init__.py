@@ -45,6 +45,7 @@ CHECKPOINT = "checkpoint-last.pt"
 
 _API = {
     "linear": ("linear_config", "train_linear", "LinearSlider"),
+    "gmm": ("gmm_config", "train_gmm", "MixtureSlider"),
     "voxel": ("voxel_config", "train_voxel", "VoxelModel"),
     "atlasnet": ("atlasnet_config", "train_atlasnet", "AtlasNetModel"),
 }
@@ -94,8 +95,8 @@ def resolve_config(
 def _train(kind: str, dataset: Any, config: dict, device: str, log: Callable | None):
     module = _module(kind)
     cfg = getattr(module, _API[kind][0])(config)
-    if kind == "linear":
-        return module.train_linear(dataset, cfg)
+    if kind in ("linear", "gmm"):  # closed form: no device, no progress
+        return getattr(module, _API[kind][1])(dataset, cfg)
     return getattr(module, _API[kind][1])(dataset, cfg, device, log)
 
 

@@ -4,7 +4,7 @@ interface the applications use.
 A baseline checkpoint is a dict of tensors, numbers, strings, lists and dicts only (read with
 ``torch.load(..., weights_only=True)``), written atomically:
 
-    {"format": "rank3dgan-baseline", "version": 1, "kind": "linear" | "voxel" | "atlasnet",
+    {"format": "rank3dgan-baseline", "version": 1, "kind": "linear" | "gmm" | "voxel" | "atlasnet",
      "config": {...}, "state": {name: tensor}, "attribute_names": [...],
      "record": {...}}                                # what training measured (time, sizes)
 
@@ -31,7 +31,7 @@ from rank3dgan.models.latents import draw_latents
 
 FORMAT = "rank3dgan-baseline"
 VERSION = 1
-KINDS = ("linear", "voxel", "atlasnet")
+KINDS = ("linear", "gmm", "voxel", "atlasnet")
 
 
 class BaselineError(ValueError):

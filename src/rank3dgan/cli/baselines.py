@@ -44,16 +44,18 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
     base = sub.add_parser(
         "baseline",
-        help="train a comparison system (linear, voxel, atlasnet) on a prepared dataset",
+        help="train a comparison system (linear, gmm, voxel, atlasnet) on a prepared dataset",
         description="The paper's comparison systems and the linear anchor. A baseline"
-        " checkpoint works with generate and evaluate; linear ones (template faces) also with"
+        " checkpoint works with generate and evaluate; linear and gmm ones (template faces) also"
+        " with"
         " edit, transfer and view.",
     )
     group = base.add_subparsers(dest="baseline_command", metavar="COMMAND")
     tr = group.add_parser(
         "train",
         help="train a baseline and write RUN/checkpoint-last.pt and RUN/record.json",
-        description="presets: linear, linear-orthogonal (linear); cpu-voxel, paper-voxel64"
+        description="presets: linear, linear-orthogonal (linear); gmm, gmm-orthogonal (gmm);"
+        " cpu-voxel, paper-voxel64"
         " (voxel); cpu-atlasnet, paper-atlasnet (atlasnet); the first of each kind is its"
         " default",
     )

@@ -155,13 +155,14 @@ class BasisGenerator(nn.Module):
             r: (B, A) or None when A = 0.
 
         Returns:
-            GeneratorOutput with charts (B, K_c, 3, n, n), log_scale None, verts (B, V, 3).
+            GeneratorOutput with charts (B, K_c, 3, n, n), log_scale None, verts (B, V, 3)
+            and coefficients (B, K).
         """
         r = checked_inputs(self.config, z, r)
         c = self.mlp(torch.cat((z, r), dim=1))  # (B, K) whitened coefficients
         charts = (c @ self.chart_basis).reshape(-1, *self.chart_mean.shape) + self.chart_mean
         verts = self.mesh_mean + torch.einsum("bk,kvc->bvc", c, self.mesh_basis)
-        return GeneratorOutput(charts, None, verts)
+        return GeneratorOutput(charts, None, verts, c)
 
 
 def sampling_components(sampling: Tensor, basis: LinearBasis, size: int) -> Tensor:

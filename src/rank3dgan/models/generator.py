@@ -33,6 +33,8 @@ class GeneratorOutput(NamedTuple):
     verts: Tensor | None = None
     """The mesh itself, shape (B, V, 3) in metres, when G makes one (basis output); else None
     (the mesh comes from the charts through the lift)."""
+    coefficients: Tensor | None = None
+    """The whitened basis coefficients (B, K) the mesh is made of (basis output); else None."""
 
 
 def checked_inputs(config: GeneratorConfig, z: Tensor, r: Tensor | None) -> Tensor:

@@ -105,6 +105,29 @@ class TrainConfig:
     attribute)."""
     rank_weight: float = 1.0
     """nu, weight of the generated-pair rank loss in L_G (the real-pair loss in L_D has 1)."""
+    coefficient_critic_weight: float = 0.0
+    """Weight in L_G of a second, MLP critic on G's basis coefficients
+    (:mod:`rank3dgan.models.coefficient_critic`; generator_output basis:K only; 0: off). It
+    trains with WGAN-GP on the real meshes' coefficients, milliseconds a step."""
+    coefficient_critic_steps: int = 1
+    """Coefficient-critic steps per generator step."""
+    coefficient_critic_widths: tuple[int, ...] = (256, 256)
+    """Hidden widths of the coefficient critic's MLP."""
+    coefficient_critic_lr: float = 2e-4
+    """Adam learning rate of the coefficient critic."""
+    minibatch_std: bool = False
+    """The coefficient critic's WGAN head also sees the batch's feature std (ProGAN's minibatch
+    standard deviation), so a collapsed batch is told from a diverse one."""
+    coefficient_rank_weight: float = 0.0
+    """Weight in L_G of the coefficient critic's rank head on G's pairs (its rank head always
+    trains on real pairs); 0 leaves control to the chart critic's rank head."""
+    chart_critic_every: int = 1
+    """Train the chart critic, and add its terms to L_G, every this many generator steps (the
+    coefficient critic works every step); 1 is the paper's loop."""
+    least_change_weight: float = 0.0
+    """Weight of a least-change penalty mean ||c(z, r1) - c(z, r2)||^2 on G's shared-z pairs
+    (basis output: whitened coefficients), so r moves the mesh no more than the ranking needs
+    (0: off; needs pairs_share_z)."""
     lr_generator: float = 1e-4
     """Adam learning rate of G."""
     lr_critic: float = 1e-4
@@ -166,6 +189,26 @@ class TrainConfig:
             value = getattr(self, name)
             if value is not None and value < 0:
                 raise TrainingError(f"{name} must be >= 0, got {value}")
+        uses_coefficients = self.coefficient_critic_weight > 0 or self.least_change_weight > 0
+        if uses_coefficients and self.basis_size is None:
+            raise TrainingError(
+                "coefficient_critic_weight and least_change_weight act on basis coefficients; "
+                "set generator_output=basis:64 or set them to 0"
+            )
+        if self.least_change_weight > 0 and not self.pairs_share_z:
+            raise TrainingError("least_change_weight needs pairs_share_z=true")
+        if self.coefficient_rank_weight > 0 and self.coefficient_critic_weight <= 0:
+            raise TrainingError(
+                "coefficient_rank_weight needs the coefficient critic "
+                "(coefficient_critic_weight > 0)"
+            )
+        for name in ("coefficient_critic_steps", "chart_critic_every"):
+            if getattr(self, name) < 1:
+                raise TrainingError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("coefficient_critic_weight", "coefficient_rank_weight",
+                     "least_change_weight"):  # fmt: skip
+            if getattr(self, name) < 0:
+                raise TrainingError(f"{name} must be >= 0, got {getattr(self, name)}")
         if not 0.0 <= self.ema_decay < 1.0:
             raise TrainingError(f"ema_decay must be in [0, 1), got {self.ema_decay}")
 

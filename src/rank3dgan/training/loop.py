@@ -20,20 +20,13 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from torch.nn import functional as F
 
 from rank3dgan.atomic import atomic_path
 from rank3dgan.charts.normalize import ChartNormalizer
 from rank3dgan.data.dataset import load_dataset
 from rank3dgan.models.basis import LinearBasis
-from rank3dgan.models.losses import (
-    generator_ranking_loss,
-    gradient_penalty,
-    ranking_accuracy,
-    ranking_loss,
-    wgan_critic_loss,
-    wgan_generator_loss,
-)
+from rank3dgan.models.coefficient_critic import CoefficientCritic
+from rank3dgan.models.losses import ranking_accuracy
 from rank3dgan.trained.calibration import SliderCalibration
 from rank3dgan.trained.checkpoint import LAST, read_checkpoint, save_checkpoint
 from rank3dgan.trained.config import (
@@ -49,10 +42,22 @@ from rank3dgan.training.calibration import fit_calibration
 from rank3dgan.training.config import get_preset
 from rank3dgan.training.data import ChartData
 from rank3dgan.training.monitor import RunLog, render_sweep, sweep_metrics
-
-RESUMABLE = ("steps", "epochs", "encoder_steps", "log_every", "eval_every", "sample_every",
-             "checkpoint_every")  # fmt: skip
-"""Config fields a resumed run may change (how long it runs and how often it reports)."""
+from rank3dgan.training.resume import (  # noqa: F401  (check_resumable: old import path)
+    RESUMABLE,
+    check_resumable,
+    get_rng,
+    set_rng,
+    truncate_log,
+)
+from rank3dgan.training.steps import (
+    StepContext,
+    chart_critic_step,
+    coefficient_critic_step,
+    critic_inputs,
+    generator_step,
+    update_ema,
+)
+from rank3dgan.training.steps import encoder_step as encoder_step_
 
 
 def resolve(
@@ -130,34 +135,6 @@ def resolve(
     return config, resolved, dataset
 
 
-def check_resumable(saved: dict[str, Any], resolved: dict[str, Any], path: Path) -> None:
-    """Refuse to resume a checkpoint written by another config or dataset.
-
-    A field the checkpoint's config lacks (added to TrainConfig later) counts as its default.
-    """
-    old, new = saved["resolved"], resolved
-    defaults = config_to_dict(TrainConfig())
-    old_config = {**defaults, **old["config"]}
-    changed = [
-        k
-        for k in sorted(set(old_config) | set(new["config"]))
-        if k not in RESUMABLE and old_config.get(k) != new["config"].get(k)
-    ]
-    if old.get("preset") != new.get("preset"):
-        changed.insert(0, "preset")
-    if old["dataset"]["content_hash"] != new["dataset"]["content_hash"]:
-        changed.append("dataset")
-    if changed:
-        detail = ", ".join(
-            f"{k}: {old_config.get(k, old.get(k))!r} -> {new['config'].get(k, new.get(k))!r}"
-            for k in changed
-        )
-        raise TrainingError(
-            f"{path} was written by another config ({detail}); resume with the same preset, "
-            "--set values and dataset, or choose a new --out"
-        )
-
-
 def train(
     preset: str | TrainConfig,
     data_dir: str | Path | None,
@@ -221,7 +198,7 @@ def train(
         with atomic_path(run_dir / "config.json") as tmp:
             tmp.write_text(json.dumps(resolved, indent=2) + "\n")
         if state is not None:
-            _truncate_log(run_dir / "log.jsonl", int(state["step"]), int(state["encoder_step"]))
+            truncate_log(run_dir / "log.jsonl", int(state["step"]), int(state["encoder_step"]))
     distributed.barrier(proc)
 
     # -- 2. data ------------------------------------------------------------------------------
@@ -273,7 +250,7 @@ def train(
         step, encoder_step = int(state["step"]), int(state["encoder_step"])
         rng = state["rng"]
         if len(rng) == world:
-            _set_rng(rng[proc.rank], gen, gen_enc, dev)
+            set_rng(rng[proc.rank], gen, gen_enc, dev)
         elif proc.main:
             print(f"note: checkpoint had {len(rng)} processes, now {world}; RNG reseeded")
     total = resolved["total_steps"]
@@ -289,11 +266,24 @@ def train(
         r = torch.rand(count, num_attr, generator=g) * 2 - 1
         return z.to(dev), r.to(dev)
 
-    def critic_inputs(out) -> tuple[torch.Tensor, ...]:
-        return (out.charts,) if out.log_scale is None else (out.charts, out.log_scale)
+    ctx = StepContext(config, data, norm, dev, proc, gen, draw, b_local, p_local, num_attr)
+    Dc = opt_c = None
+    if config.coefficient_critic_weight > 0:
+        with torch.no_grad():  # (N, K): every dataset mesh, indexed like data.verts
+            ctx.real_coefficients = basis.coefficients(data.verts).to(dev)
+        with torch.random.fork_rng(devices=[]):  # its own seed; the run's RNG goes on as before
+            torch.manual_seed(config.seed + 7)
+            Dc = CoefficientCritic(
+                basis.size, num_attr, config.coefficient_critic_widths, config.minibatch_std
+            ).to(dev)
+        opt_c = torch.optim.Adam(Dc.parameters(), lr=config.coefficient_critic_lr,
+                                 betas=config.betas)  # fmt: skip
+        if state is not None and state.get("coefficient_critic") is not None:
+            Dc.load_state_dict(state["coefficient_critic"])
+            opt_c.load_state_dict(state["optim_coefficient_critic"])
 
     def checkpoint(path: Path = ckpt_path) -> None:
-        rngs = distributed.gather_objects(_get_rng(gen, gen_enc, dev), proc)
+        rngs = distributed.gather_objects(get_rng(gen, gen_enc, dev), proc)
         if not proc.main:
             return
         save_checkpoint(
@@ -311,6 +301,8 @@ def train(
                 "optim_generator": opt_g.state_dict(),
                 "optim_critic": opt_d.state_dict(),
                 "optim_encoder": opt_e.state_dict(),
+                "coefficient_critic": Dc.state_dict() if Dc is not None else None,
+                "optim_coefficient_critic": opt_c.state_dict() if opt_c is not None else None,
                 "rng": rngs,
                 "structure": dataset.structure.to_json(),
                 "template_verts": torch.from_numpy(dataset.template_verts.copy()),
@@ -376,88 +368,29 @@ def train(
     log.begin("GAN")
     tick, tick_step = time.perf_counter(), step
     metrics: dict[str, float] = {}
+    critic_logs: dict[str, torch.Tensor] = {}
+    coef_logs: dict[str, torch.Tensor] = {}
     while step < total:
         epoch = step // steps_per_epoch
         G.set_epoch(epoch)
         G_ema.set_epoch(epoch)
-        # Critic: WGAN-GP on singles + logistic rank loss on fresh real pairs.
-        for _ in range(config.n_critic):
-            real = norm.normalize(data.raw(data.sample_meshes(b_local, gen)))
-            real = tuple(x for x in real if x is not None)
-            z, r = draw(b_local, gen)
-            with torch.no_grad():
-                fake = critic_inputs(G(z, r))
-            if p_local:
-                i, j, labels = data.sample_pairs(p_local, gen)
-                pairs = norm.normalize(data.raw(torch.cat((i, j))))
-                pairs = tuple(x for x in pairs if x is not None)
-            else:
-                pairs = tuple(x[:0] for x in real)
-            # One critic pass over real singles, generated singles and real pairs.
-            out = D(*(torch.cat(parts) for parts in zip(real, fake, pairs, strict=True)))
-            score_real, score_fake = out.score[:b_local], out.score[b_local : 2 * b_local]
-            loss_wgan = wgan_critic_loss(score_real, score_fake)
-            alpha = torch.rand(b_local, generator=gen).to(dev)
-            loss_gp = gradient_penalty(lambda *x: D(*x).score, real, fake, config.gp_weight, alpha)
-            loss_d = loss_wgan + loss_gp
-            if p_local and config.rank_gp_weight > 0:
-                loss_rank_gp = gradient_penalty(
-                    lambda *x: D(*x).rank.sum(1), real, fake, config.rank_gp_weight, alpha, 0.0
-                )
-                loss_d = loss_d + loss_rank_gp
-            if p_local:
-                rank_i, rank_j = out.rank[2 * b_local :].chunk(2)
-                labels = labels.to(dev)
-                loss_rank_real = ranking_loss(rank_i, rank_j, labels)
-                loss_d = loss_d + loss_rank_real
-            opt_d.zero_grad(set_to_none=True)
-            loss_d.backward()
-            distributed.average_gradients(D, proc)
-            opt_d.step()
-        # Generator: fool D and order generated pairs by r.
-        z, r = draw(b_local, gen)
-        half = b_local // 2
-        if config.pairs_share_z:
-            z = torch.cat((z[:half], z[:half], z[2 * half :]))
-        D.requires_grad_(False)
-        out = D(*critic_inputs(G(z, r)))
-        loss_g = wgan_generator_loss(out.score)
-        if num_attr:
-            loss_rank_fake = generator_ranking_loss(
-                out.rank[:half], out.rank[half : 2 * half], r[:half], r[half : 2 * half]
-            )
-            loss_g = loss_g + config.rank_weight * loss_rank_fake
-        opt_g.zero_grad(set_to_none=True)
-        loss_g.backward()
-        distributed.average_gradients(G, proc)
-        opt_g.step()
-        D.requires_grad_(True)
-        _update_ema(G_ema, G, min(config.ema_decay, (1 + step) / (10 + step)))
+        use_chart_critic = step % config.chart_critic_every == 0
+        if use_chart_critic:
+            for _ in range(config.n_critic):
+                critic_logs = chart_critic_step(ctx, G, D, opt_d)
+        if Dc is not None:
+            for _ in range(config.coefficient_critic_steps):
+                coef_logs = coefficient_critic_step(ctx, G, Dc, opt_c)
+        gen_logs = generator_step(ctx, G, D, Dc, opt_g, use_chart_critic)
+        update_ema(G_ema, G, min(config.ema_decay, (1 + step) / (10 + step)))
         step += 1
 
         # Reporting (main process), checkpoints (all processes gather RNG states).
         if step % config.log_every == 0 or step == total:
             now = time.perf_counter()
-            metrics = {
-                "loss/critic": loss_d.item(),
-                "loss/wgan": loss_wgan.item(),
-                "loss/gp": loss_gp.item(),
-                "loss/generator": loss_g.item(),
-                "epoch": epoch,
-                "steps_per_s": (step - tick_step) / max(now - tick, 1e-9),
-            }
+            metrics = step_metrics(critic_logs, coef_logs, gen_logs)
+            metrics.update(epoch=epoch, steps_per_s=(step - tick_step) / max(now - tick, 1e-9))
             tick, tick_step = now, step
-            if num_attr:
-                labels_g = (r[:half] > r[half : 2 * half]).long()
-                metrics["loss/rank_real"] = loss_rank_real.item() if p_local else float("nan")
-                if p_local and config.rank_gp_weight > 0:
-                    metrics["loss/rank_gp"] = loss_rank_gp.item()
-                metrics["loss/rank_fake"] = loss_rank_fake.item()
-                if p_local:
-                    metrics["acc/rank_real"] = ranking_accuracy(rank_i, rank_j, labels)[0].item()
-                metrics["acc/rank_fake"] = ranking_accuracy(
-                    out.rank[:half], out.rank[half : 2 * half], labels_g
-                )[0].item()
             if proc.main and (step % config.eval_every == 0 or step == total):
                 every = config.sample_every
                 metrics.update(evaluate(render=every > 0 and (step % every == 0 or step == total)))
@@ -489,28 +422,10 @@ def train(
     log.begin("encoder")
     values = {}
     while encoder_step < config.encoder_steps:
-        x = tuple(v for v in norm.normalize(data.raw(data.sample_meshes(b_local, gen_enc))) if
-                  v is not None)  # fmt: skip
-        z, r = E(*x)
-        rec = critic_inputs(G_ema(z, r))
-        loss_rec = sum(F.mse_loss(a, b) for a, b in zip(rec, x, strict=True))
-        loss_e = loss_rec
-        if config.encoder_latent_weight > 0:
-            zs, rs = draw(b_local, gen_enc)
-            with torch.no_grad():
-                fake = critic_inputs(G_ema(zs, rs))
-            ze, re = E(*fake)
-            loss_lat = F.mse_loss(torch.cat((ze, re), 1), torch.cat((zs, rs), 1))
-            loss_e = loss_e + config.encoder_latent_weight * loss_lat
-        opt_e.zero_grad(set_to_none=True)
-        loss_e.backward()
-        distributed.average_gradients(E, proc)
-        opt_e.step()
+        enc_logs = encoder_step_(ctx, G_ema, E, opt_e, gen_enc)
         encoder_step += 1
         if encoder_step % config.log_every == 0 or encoder_step == config.encoder_steps:
-            values = {"encoder/loss": loss_e.item(), "encoder/reconstruction": loss_rec.item()}
-            if config.encoder_latent_weight > 0:
-                values["encoder/latent"] = loss_lat.item()
+            values = {f"encoder/{k}": v.item() for k, v in enc_logs.items()}
             log.record(step + encoder_step, values)
         log.advance({k.split("/")[-1]: v for k, v in values.items()})
         if encoder_step % config.checkpoint_every == 0 or encoder_step == config.encoder_steps:
@@ -521,6 +436,22 @@ def train(
     distributed.barrier(proc)
     distributed.teardown(proc)
     return ckpt_path
+
+
+def step_metrics(
+    critic: dict[str, torch.Tensor], coefficient: dict[str, torch.Tensor], gen: dict
+) -> dict[str, float]:
+    """The log record of the last chart-critic, coefficient-critic and generator steps."""
+    out = {f"loss/{k}": v.item() for k, v in (*critic.items(), *coefficient.items(),
+           *gen.items()) if v.dim() == 0}  # fmt: skip
+    if "rank_i" in critic:
+        out["acc/rank_real"] = ranking_accuracy(
+            critic["rank_i"], critic["rank_j"], critic["labels"]
+        )[0].item()
+    if "g_rank_1" in gen:
+        labels = (gen["g_r_1"] > gen["g_r_2"]).long()
+        out["acc/rank_fake"] = ranking_accuracy(gen["g_rank_1"], gen["g_rank_2"], labels)[0].item()
+    return out
 
 
 def generated_meshes(out, norm: ChartNormalizer, lift: torch.Tensor) -> torch.Tensor:
@@ -551,50 +482,3 @@ def _samples_dir(run_dir: Path) -> Path:
     path = run_dir / "samples"
     path.mkdir(exist_ok=True)
     return path
-
-
-@torch.no_grad()
-def _update_ema(ema: torch.nn.Module, model: torch.nn.Module, decay: float) -> None:
-    for e, p in zip(ema.parameters(), model.parameters(), strict=True):
-        e.lerp_(p, 1.0 - decay)
-    for e, b in zip(ema.buffers(), model.buffers(), strict=True):
-        e.copy_(b)
-
-
-def _get_rng(gen: torch.Generator, gen_enc: torch.Generator, device: torch.device) -> dict:
-    state = {
-        "torch": torch.get_rng_state(),
-        "data": gen.get_state(),
-        "encoder": gen_enc.get_state(),
-    }
-    if device.type == "cuda":
-        state["cuda"] = torch.cuda.get_rng_state(device)
-    return state
-
-
-def _set_rng(
-    state: dict, gen: torch.Generator, gen_enc: torch.Generator, device: torch.device
-) -> None:
-    torch.set_rng_state(state["torch"])
-    gen.set_state(state["data"])
-    gen_enc.set_state(state["encoder"])
-    if device.type == "cuda" and "cuda" in state:
-        torch.cuda.set_rng_state(state["cuda"], device)
-
-
-def _truncate_log(path: Path, step: int, encoder_step: int) -> None:
-    """Drop log records after the checkpoint being resumed (and a torn last line)."""
-    if not path.exists():
-        return
-    keep = []
-    limit = step + encoder_step
-    for line in path.read_text().splitlines():
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        is_encoder = any(k.startswith("encoder/") for k in record)
-        if record.get("step", 0) <= (limit if is_encoder else step):
-            keep.append(line)
-    with atomic_path(path) as tmp:
-        tmp.write_text("".join(x + "\n" for x in keep))

@@ -1,0 +1,240 @@
+"""One training step of each network (paper §3; DESIGN.md §5; the distribution issue).
+
+The loop (:mod:`rank3dgan.training.loop`) does the bookkeeping (config, checkpoints, logs,
+evaluation); these functions do the arithmetic of one step each and return the step's losses
+as tensors for logging:
+
+- :func:`chart_critic_step`: L_D = mean D(G(z, r)) - mean D(x) + lambda GP + L_rank(real pairs);
+- :func:`coefficient_critic_step`: the same on the basis coefficients, with the coefficient
+  critic D_c (:mod:`rank3dgan.models.coefficient_critic`);
+- :func:`generator_step`: L_G = -mean D(G(z, r)) + nu L_rank(G pairs, 1[r1 > r2]), plus the
+  coefficient critic's terms and the least-change penalty when they are on;
+- :func:`encoder_step`: ||G(E(x)) - x||^2 on real charts (+ ||E(G(z, r)) - (z, r)||^2).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+from torch.nn import functional as F
+
+from rank3dgan.charts.normalize import ChartNormalizer
+from rank3dgan.models.losses import (
+    generator_ranking_loss,
+    gradient_penalty,
+    ranking_loss,
+    wgan_critic_loss,
+    wgan_generator_loss,
+)
+from rank3dgan.trained.config import TrainConfig
+from rank3dgan.training import distributed
+from rank3dgan.training.data import ChartData
+
+
+@dataclass
+class StepContext:
+    """What every step reads: the run's config, data and randomness (built once by the loop)."""
+
+    config: TrainConfig
+    data: ChartData
+    norm: ChartNormalizer
+    device: torch.device
+    process: distributed.Process
+    generator: torch.Generator
+    """Seeds batches, z, r and the penalty's interpolation."""
+    draw: Callable[[int, torch.Generator], tuple[Tensor, Tensor]]
+    """(count, generator) -> z (count, latent_dim), r (count, A) on the device."""
+    batch: int
+    """Singles per process."""
+    pairs: int
+    """Real pairs per process (0 for an unconditional run)."""
+    num_attributes: int
+    real_coefficients: Tensor | None = None
+    """Whitened basis coefficients of every dataset mesh, (N, K) on the device (basis output)."""
+
+    def real_charts(self, index: Tensor) -> tuple[Tensor, ...]:
+        """Normalised charts (and log-scales, when the normaliser has them) of meshes ``index``."""
+        return tuple(x for x in self.norm.normalize(self.data.raw(index)) if x is not None)
+
+
+def critic_inputs(out) -> tuple[Tensor, ...]:
+    """The critic's inputs of a GeneratorOutput: its charts (and log-scales)."""
+    return (out.charts,) if out.log_scale is None else (out.charts, out.log_scale)
+
+
+def chart_critic_step(ctx: StepContext, G, D, opt: torch.optim.Optimizer) -> dict[str, Tensor]:
+    """One step of the chart critic: WGAN-GP on singles + logistic rank loss on fresh real pairs.
+
+    Returns:
+        ``{"critic", "wgan", "gp"}`` and, with pairs, ``{"rank_real", "rank_i", "rank_j",
+        "labels"}`` (and ``"rank_gp"`` with ``rank_gp_weight``), detached.
+    """
+    cfg, b, dev, gen = ctx.config, ctx.batch, ctx.device, ctx.generator
+    real = ctx.real_charts(ctx.data.sample_meshes(b, gen))
+    z, r = ctx.draw(b, gen)
+    with torch.no_grad():
+        fake = critic_inputs(G(z, r))
+    if ctx.pairs:
+        i, j, labels = ctx.data.sample_pairs(ctx.pairs, gen)
+        pairs = ctx.real_charts(torch.cat((i, j)))
+    else:
+        pairs = tuple(x[:0] for x in real)
+    # One critic pass over real singles, generated singles and real pairs.
+    out = D(*(torch.cat(parts) for parts in zip(real, fake, pairs, strict=True)))
+    loss_wgan = wgan_critic_loss(out.score[:b], out.score[b : 2 * b])
+    alpha = torch.rand(b, generator=gen).to(dev)
+    loss_gp = gradient_penalty(lambda *x: D(*x).score, real, fake, cfg.gp_weight, alpha)
+    loss = loss_wgan + loss_gp
+    logs: dict[str, Tensor] = {"wgan": loss_wgan, "gp": loss_gp}
+    if ctx.pairs and cfg.rank_gp_weight > 0:
+        logs["rank_gp"] = gradient_penalty(
+            lambda *x: D(*x).rank.sum(1), real, fake, cfg.rank_gp_weight, alpha, 0.0
+        )
+        loss = loss + logs["rank_gp"]
+    if ctx.pairs:
+        rank_i, rank_j = out.rank[2 * b :].chunk(2)
+        labels = labels.to(dev)
+        logs["rank_real"] = ranking_loss(rank_i, rank_j, labels)
+        loss = loss + logs["rank_real"]
+        logs.update(rank_i=rank_i, rank_j=rank_j, labels=labels)
+    _apply(loss, opt, D, ctx.process)
+    logs["critic"] = loss
+    return {k: v.detach() for k, v in logs.items()}
+
+
+def coefficient_critic_step(
+    ctx: StepContext, G, Dc, opt: torch.optim.Optimizer
+) -> dict[str, Tensor]:
+    """One step of the coefficient critic on whitened basis coefficients.
+
+    Real and generated batches go through separate calls (minibatch std is per group); the
+    penalty's interpolates are a third group. With pairs, its rank head learns the real pairs.
+
+    Returns:
+        ``{"coef_critic", "coef_wgan", "coef_gp"}`` (+ ``"coef_rank_real"``), detached.
+    """
+    cfg, b, dev, gen = ctx.config, ctx.batch, ctx.device, ctx.generator
+    real = ctx.real_coefficients[ctx.data.sample_meshes(b, gen).to(dev)]  # (b, K)
+    z, r = ctx.draw(b, gen)
+    with torch.no_grad():
+        fake = G(z, r).coefficients
+    loss_wgan = wgan_critic_loss(Dc(real).score, Dc(fake).score)
+    alpha = torch.rand(b, generator=gen).to(dev)
+    loss_gp = gradient_penalty(lambda x: Dc(x).score, real, fake, cfg.gp_weight, alpha)
+    loss = loss_wgan + loss_gp
+    logs = {"coef_wgan": loss_wgan, "coef_gp": loss_gp}
+    if ctx.pairs:
+        i, j, labels = ctx.data.sample_pairs(ctx.pairs, gen)
+        rank = Dc(ctx.real_coefficients[torch.cat((i, j)).to(dev)]).rank
+        logs["coef_rank_real"] = ranking_loss(*rank.chunk(2), labels.to(dev))
+        loss = loss + logs["coef_rank_real"]
+    _apply(loss, opt, Dc, ctx.process)
+    logs["coef_critic"] = loss
+    return {k: v.detach() for k, v in logs.items()}
+
+
+def generator_step(
+    ctx: StepContext, G, D, Dc, opt: torch.optim.Optimizer, use_chart_critic: bool
+) -> dict[str, Tensor]:
+    """One generator step: fool the critics and order generated pairs by r.
+
+    The first ``2 * (batch // 2)`` samples form pairs (sample p with p + batch // 2), sharing z
+    with ``pairs_share_z``.
+
+    Args:
+        D: the chart critic, used when ``use_chart_critic``.
+        Dc: the coefficient critic or None.
+        use_chart_critic: add the chart critic's WGAN and rank terms (every
+            ``chart_critic_every`` steps).
+
+    Returns:
+        ``{"generator"}`` and the terms that are on (``"rank_fake"``, ``"coef_generator"``,
+        ``"coef_rank_fake"``, ``"least_change"``), plus ``"rank_fake_acc_inputs"`` pieces
+        ``"g_rank_1", "g_rank_2", "g_r_1", "g_r_2"`` for the accuracy log, all detached.
+    """
+    cfg, b = ctx.config, ctx.batch
+    z, r = ctx.draw(b, ctx.generator)
+    half = b // 2
+    if cfg.pairs_share_z:
+        z = torch.cat((z[:half], z[:half], z[2 * half :]))
+    nets = [n for n in (D if use_chart_critic else None, Dc) if n is not None]
+    for net in nets:
+        net.requires_grad_(False)
+    out = G(z, r)
+    loss = torch.zeros((), device=ctx.device)
+    logs: dict[str, Tensor] = {}
+    r1, r2 = r[:half], r[half : 2 * half]
+    if use_chart_critic:
+        scored = D(*critic_inputs(out))
+        loss = loss + wgan_generator_loss(scored.score)
+        if ctx.num_attributes:
+            logs["rank_fake"] = generator_ranking_loss(
+                scored.rank[:half], scored.rank[half : 2 * half], r1, r2
+            )
+            loss = loss + cfg.rank_weight * logs["rank_fake"]
+            logs.update(g_rank_1=scored.rank[:half], g_rank_2=scored.rank[half : 2 * half])
+    if Dc is not None:
+        scored = Dc(out.coefficients)
+        logs["coef_generator"] = wgan_generator_loss(scored.score)
+        loss = loss + cfg.coefficient_critic_weight * logs["coef_generator"]
+        if ctx.num_attributes and cfg.coefficient_rank_weight > 0:
+            logs["coef_rank_fake"] = generator_ranking_loss(
+                scored.rank[:half], scored.rank[half : 2 * half], r1, r2
+            )
+            loss = loss + cfg.coefficient_rank_weight * logs["coef_rank_fake"]
+    if cfg.least_change_weight > 0 and ctx.num_attributes:
+        c = out.coefficients
+        logs["least_change"] = (c[:half] - c[half : 2 * half]).square().sum(1).mean()
+        loss = loss + cfg.least_change_weight * logs["least_change"]
+    _apply(loss, opt, G, ctx.process)
+    for net in nets:
+        net.requires_grad_(True)
+    logs.update(generator=loss, g_r_1=r1, g_r_2=r2)
+    return {k: v.detach() for k, v in logs.items()}
+
+
+def encoder_step(
+    ctx: StepContext, G_ema, E, opt: torch.optim.Optimizer, generator: torch.Generator
+) -> dict[str, Tensor]:
+    """One encoder step, G frozen: ||G(E(x)) - x||^2 on real charts, plus
+    ``encoder_latent_weight`` ||E(G(z, r)) - (z, r)||^2 on generated ones.
+
+    Returns:
+        ``{"loss", "reconstruction"}`` (+ ``"latent"``), detached.
+    """
+    cfg = ctx.config
+    x = ctx.real_charts(ctx.data.sample_meshes(ctx.batch, generator))
+    z, r = E(*x)
+    rec = critic_inputs(G_ema(z, r))
+    loss_rec = sum(F.mse_loss(a, b) for a, b in zip(rec, x, strict=True))
+    loss = loss_rec
+    logs = {"reconstruction": loss_rec}
+    if cfg.encoder_latent_weight > 0:
+        zs, rs = ctx.draw(ctx.batch, generator)
+        with torch.no_grad():
+            fake = critic_inputs(G_ema(zs, rs))
+        ze, re = E(*fake)
+        logs["latent"] = F.mse_loss(torch.cat((ze, re), 1), torch.cat((zs, rs), 1))
+        loss = loss + cfg.encoder_latent_weight * logs["latent"]
+    _apply(loss, opt, E, ctx.process)
+    logs["loss"] = loss
+    return {k: v.detach() for k, v in logs.items()}
+
+
+@torch.no_grad()
+def update_ema(ema: torch.nn.Module, model: torch.nn.Module, decay: float) -> None:
+    """ema <- decay * ema + (1 - decay) * model, parameter by parameter; buffers copied."""
+    for e, p in zip(ema.parameters(), model.parameters(), strict=True):
+        e.lerp_(p, 1.0 - decay)
+    for e, b in zip(ema.buffers(), model.buffers(), strict=True):
+        e.copy_(b)
+
+
+def _apply(loss: Tensor, opt: torch.optim.Optimizer, net, process) -> None:
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    distributed.average_gradients(net, process)
+    opt.step()

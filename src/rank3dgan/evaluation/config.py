@@ -1,0 +1,31 @@
+"""The sizes and seeds of one ``evaluate`` run (:class:`EvalConfig`), shared by its sections."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """Sizes and seeds of one evaluation."""
+
+    n_samples: int = 256
+    """Generated meshes for mean-FID, KID and the distribution metrics."""
+    sweep_latents: int = 16
+    """M, latents z per attribute sweep."""
+    sweep_steps: int = 9
+    """K, values of r from -1 to 1 per sweep."""
+    kid_subsets: int = 100
+    """Random subsets for KID and its standard error."""
+    kid_subset_size: int = 1000
+    """Largest KID subset."""
+    gap_bins: int = 4
+    """Equal-count bins of the attribute gap for the ranking accuracy."""
+    max_train_reference: int = 2000
+    """Training meshes (at most) for nearest-real distances, the ridge fit and data spreads."""
+    fcn_steps: int = 400
+    """Steps of the quick FCN trained when none is given."""
+    batch: int = 64
+    """Meshes per forward pass."""
+    seed: int = 0
+    """Seeds z, r and every subset draw."""

@@ -1,0 +1,135 @@
+"""Realism and diversity of any system's random samples against held-out real meshes, next to
+the real-vs-real ceiling (the distribution issue; DESIGN.md §6, §7).
+
+    report = distribution_report(model, dataset)          # Rank3DGAN or any baseline
+    report["generated"]["cov"], report["real"]["one_nna"]
+
+``samples`` random G(z, r) (z by the system's own recipe, r ~ U(-1, 1) per attribute on the
+user's scale, both seeded) are compared with ``samples`` held-out meshes: MMD, COV and 1-NNA
+(:mod:`rank3dgan.evaluation.distribution`), and the mean distance of each sample to its
+nearest held-out mesh. The ceiling is the same with ``samples`` other real meshes (training
+meshes) in place of the generated ones. Systems whose meshes share the template's faces are
+compared by the exact per-vertex distance; the others (voxel, AtlasNet) by a symmetric Chamfer
+distance on ``points`` surface samples per mesh (the real rows then use Chamfer as well, so a
+row's figures are always comparable with its own ceiling), and the report says which.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from rank3dgan.evaluation.distribution import mesh_distances, mmd_cov, one_nna
+from rank3dgan.evaluation.registry import EvaluationError
+from rank3dgan.evaluation.systems import as_system
+from rank3dgan.geometry.pointcloud import surface_points
+
+MM = 1000.0
+
+
+def random_samples(system: Any, count: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``count`` meshes G(z, r), z from ``sample_latents(count, seed)``, r ~ U(-1, 1)^A drawn
+    from ``torch.Generator().manual_seed(seed)`` (as ``evaluate`` draws its random set)."""
+    z = system.sample_latents(count, seed=seed)
+    g = torch.Generator().manual_seed(seed)
+    r = (torch.rand(count, len(system.attribute_names), generator=g) * 2 - 1).to(z.device)
+    out: list[tuple[np.ndarray, np.ndarray]] = []
+    for s in range(0, count, 64):
+        out += system.mesh_list(z[s : s + 64], r[s : s + 64])
+    return out
+
+
+def chamfer_distances(clouds_a: torch.Tensor, clouds_b: torch.Tensor) -> np.ndarray:
+    """Symmetric Chamfer distance between every pair of point clouds, in mm.
+
+    Args:
+        clouds_a: (N_a, P, 3) metres.
+        clouds_b: (N_b, P, 3) metres.
+
+    Returns:
+        (N_a, N_b): (mean nearest distance a -> b + b -> a) / 2, float64.
+    """
+    out = np.empty((len(clouds_a), len(clouds_b)))
+    with torch.no_grad():
+        for i in range(len(clouds_a)):
+            d = torch.cdist(clouds_a[i].expand(len(clouds_b), -1, -1), clouds_b)  # (N_b, P, P)
+            out[i] = ((d.min(2).values.mean(1) + d.min(1).values.mean(1)) / 2).double().numpy()
+    return out * MM
+
+
+def _clouds(meshes: list[tuple[np.ndarray, np.ndarray]], points: int, seed: int) -> torch.Tensor:
+    """(N, points, 3) area-uniform surface samples; an empty mesh becomes a far-away cloud (it
+    is then no one's nearest neighbour and counts as a miss)."""
+    out = np.full((len(meshes), points, 3), 1e3, np.float32)
+    for m, (v, f) in enumerate(meshes):
+        if len(v) and len(f):
+            out[m] = surface_points(v, f, points, np.random.default_rng(seed + m))
+    return torch.from_numpy(out)
+
+
+def set_metrics(d_aa: np.ndarray, d_ab: np.ndarray, d_bb: np.ndarray) -> dict[str, float]:
+    """MMD, COV, 1-NNA and the nearest distance of a set A against a reference set B, from
+    their distance blocks (N_a, N_a), (N_a, N_b), (N_b, N_b) in mm."""
+    out = {**mmd_cov(d_ab), **one_nna(d_aa, d_ab, d_bb)}
+    out["nearest_mm"] = float(np.asarray(d_ab).min(axis=1).mean())
+    return out
+
+
+def distribution_report(
+    model: Any, dataset: Any, samples: int = 300, seed: int = 0, points: int = 1024
+) -> dict[str, Any]:
+    """COV / MMD / 1-NNA of random samples and of other real meshes against held-out ones.
+
+    Args:
+        model: a Rank3DGAN ``TrainedModel`` or a baseline model.
+        dataset: the dataset it was trained on (``rank3dgan.data.Dataset``).
+        samples: generated meshes, held-out meshes and other real meshes (each at most).
+        seed: seeds z, r and the choice of meshes.
+        points: surface samples per mesh for the Chamfer distance (other topologies only).
+
+    Returns:
+        ``{"distance": "per-vertex" | "chamfer", "samples": n, "generated": {...},
+        "real": {...}}``, each with ``mmd_mm, cov, one_nna, one_nna_gen, one_nna_real,
+        nearest_mm``.
+
+    Raises:
+        EvaluationError: fewer than 4 held-out or other real meshes.
+    """
+    system = as_system(model)
+    rng = np.random.default_rng(seed)
+    holdout = np.flatnonzero(dataset.mesh_split == 1)
+    train = np.flatnonzero(dataset.mesh_split == 0)
+    n = min(samples, len(holdout), len(train))
+    if n < 4:
+        raise EvaluationError(
+            f"{dataset.path}: {len(holdout)} held-out and {len(train)} training meshes; the "
+            "distribution needs at least 4 of each"
+        )
+    held = np.asarray(dataset.verts[np.sort(rng.choice(holdout, n, replace=False))], np.float32)
+    other = np.asarray(dataset.verts[np.sort(rng.choice(train, n, replace=False))], np.float32)
+    meshes = random_samples(system, n, seed)
+    faces = np.asarray(dataset.faces)
+    template = bool(getattr(system, "fixed_topology", False)) and all(
+        v.shape == held.shape[1:] and np.array_equal(f, faces) for v, f in meshes
+    )
+    if template:
+        gen = np.stack([v for v, _ in meshes]).astype(np.float32)
+
+        def dist(a, b):
+            return mesh_distances(a, b)
+    else:
+        gen = _clouds(meshes, points, seed)
+        held = _clouds([(v, faces) for v in held], points, seed + 10_000)
+        other = _clouds([(v, faces) for v in other], points, seed + 20_000)
+        dist = chamfer_distances
+    d_hh = dist(held, held)
+    return {
+        "distance": "per-vertex" if template else "chamfer",
+        "points": None if template else points,
+        "samples": n,
+        "seed": seed,
+        "generated": set_metrics(dist(gen, gen), dist(gen, held), d_hh),
+        "real": set_metrics(dist(other, other), dist(other, held), d_hh),
+    }

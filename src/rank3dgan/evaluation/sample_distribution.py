@@ -11,7 +11,10 @@ nearest held-out mesh. The ceiling is the same with ``samples`` other real meshe
 meshes) in place of the generated ones. Systems whose meshes share the template's faces are
 compared by the exact per-vertex distance; the others (voxel, AtlasNet) by a symmetric Chamfer
 distance on ``points`` surface samples per mesh (the real rows then use Chamfer as well, so a
-row's figures are always comparable with its own ceiling), and the report says which.
+row's figures are always comparable with its own ceiling), and the report says which. Given a
+chart FCN, template-topology systems also get the mean-FID of the same samples' charts
+(W of the dataset's template) against the held-out meshes' charts, beside the other real
+meshes' mean-FID (the floor), so both figures come from one set of samples.
 """
 
 from __future__ import annotations
@@ -77,8 +80,36 @@ def set_metrics(d_aa: np.ndarray, d_ab: np.ndarray, d_bb: np.ndarray) -> dict[st
     return out
 
 
+def template_mean_fid(
+    net: Any, dataset: Any, generated: np.ndarray, held: np.ndarray, other: np.ndarray
+) -> dict[str, float]:
+    """Mean-FID of generated and of other real meshes against held-out ones, on the charts
+    W @ verts of the dataset's template (meshes (N, V, 3) in metres)."""
+    from rank3dgan.charts.multichart import build_chart_operators
+    from rank3dgan.evaluation.frechet import mean_fid
+
+    ops = build_chart_operators(
+        dataset.template_verts, dataset.faces, dataset.structure, dataset.chart_size
+    )
+
+    def features(verts: np.ndarray) -> np.ndarray:
+        charts = torch.from_numpy(np.asarray(ops.sample(verts), np.float32))
+        return net.features(charts).numpy()  # (N, K, D)
+
+    f_held = features(held)
+    return {
+        "generated": mean_fid(features(generated), f_held)["mean_fid"],
+        "real": mean_fid(features(other), f_held)["mean_fid"],
+    }
+
+
 def distribution_report(
-    model: Any, dataset: Any, samples: int = 300, seed: int = 0, points: int = 1024
+    model: Any,
+    dataset: Any,
+    samples: int = 300,
+    seed: int = 0,
+    points: int = 1024,
+    fcn: Any = None,
 ) -> dict[str, Any]:
     """COV / MMD / 1-NNA of random samples and of other real meshes against held-out ones.
 
@@ -88,11 +119,13 @@ def distribution_report(
         samples: generated meshes, held-out meshes and other real meshes (each at most).
         seed: seeds z, r and the choice of meshes.
         points: surface samples per mesh for the Chamfer distance (other topologies only).
+        fcn: a loaded chart FCN (``ChartFeatureNet``) of this dataset, for ``mean_fid``
+            (template-topology systems only).
 
     Returns:
         ``{"distance": "per-vertex" | "chamfer", "samples": n, "generated": {...},
         "real": {...}}``, each with ``mmd_mm, cov, one_nna, one_nna_gen, one_nna_real,
-        nearest_mm``.
+        nearest_mm``; ``mean_fid`` ({"generated", "real"}, or None).
 
     Raises:
         EvaluationError: fewer than 4 held-out or other real meshes.
@@ -114,8 +147,11 @@ def distribution_report(
     template = bool(getattr(system, "fixed_topology", False)) and all(
         v.shape == held.shape[1:] and np.array_equal(f, faces) for v, f in meshes
     )
+    fid = None
     if template:
         gen = np.stack([v for v, _ in meshes]).astype(np.float32)
+        if fcn is not None:
+            fid = template_mean_fid(fcn, dataset, gen, held, other)
 
         def dist(a, b):
             return mesh_distances(a, b)
@@ -132,4 +168,5 @@ def distribution_report(
         "seed": seed,
         "generated": set_metrics(dist(gen, gen), dist(gen, held), d_hh),
         "real": set_metrics(dist(other, other), dist(other, held), d_hh),
+        "mean_fid": fid,
     }

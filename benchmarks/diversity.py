@@ -1,0 +1,134 @@
+"""Realism and diversity of random samples, one JSON row per system (the distribution issue).
+
+    python benchmarks/diversity.py --data data/lite3000 --system gan=RUN/checkpoint-last.pt \\
+        --system linear=runs/linear/checkpoint-last.pt [--label "ablation row"] [--append]
+
+Per system: ``distribution_report`` (300 random samples and 300 other real meshes against 300
+held-out meshes: COV, MMD, 1-NNA, mean nearest distance; per-vertex for template-topology
+systems, Chamfer otherwise) and, for ranked template-topology systems, each slider's effect
+on its measure (volume for weight; ``slider_effect``), its ends against the real 2nd-98th
+percentiles, height leakage, and the per-vertex nearest-real ratio of the sweep meshes and of
+the sweep ends (16 codes x 7 values of r, the other attributes at 0). With
+``--append`` the rows go to ``benchmarks/results/diversity.jsonl`` (what
+``benchmarks/results/diversity.md`` is written from).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+RESULTS = Path(__file__).parent / "results"
+
+
+def load_system(path: str):  # noqa: ANN201
+    """A Rank3DGAN checkpoint (calibrated) or a baseline checkpoint."""
+    from rank3dgan.baselines import is_baseline, load_baseline
+    from rank3dgan.trained import load_checkpoint
+
+    return load_baseline(path) if is_baseline(path) else load_checkpoint(path)
+
+
+def template_control(model, dataset, sweeps: int = 16, steps: int = 7, seed: int = 0) -> dict:
+    """Per attribute: effect, ends, height leakage and per-vertex nearest-real ratios of sweeps."""
+    import numpy as np
+    import torch
+
+    from rank3dgan.evaluation.distribution import mesh_distances
+    from rank3dgan.evaluation.estimators import RidgeEstimator
+    from rank3dgan.evaluation.measures import MEASURE_OF, mesh_measures, slider_effect
+    from rank3dgan.evaluation.systems import as_system
+
+    system = as_system(model)
+    rng = np.random.default_rng(seed)
+    train = np.flatnonzero(dataset.mesh_split == 0)
+    train = np.sort(rng.choice(train, min(1000, len(train)), replace=False))
+    holdout = np.flatnonzero(dataset.mesh_split == 1)
+    real = np.asarray(dataset.verts[train], np.float32)
+    held = np.asarray(dataset.verts[holdout], np.float32)
+    faces = np.asarray(dataset.faces)
+    closed = dataset.structure.kind == "sphere"
+    up = 2
+    real_m = mesh_measures(real, faces, closed, up)
+    names = list(dataset.attribute_names)
+    truth = np.asarray(dataset.attributes)[train]  # (T, A)
+    ridge = RidgeEstimator.fit(real, truth, tuple(names))
+    for q, a in enumerate(names):
+        real_m[f"ridge {a}"] = ridge.predict(real)[:, q]
+    unit = float(mesh_distances(held, real).min(axis=1).mean())
+    z = system.sample_latents(sweeps, seed=seed)
+    r_values = torch.linspace(-1, 1, steps)
+    out = {}
+    for q, a in enumerate(system.attribute_names):
+        r = torch.zeros(sweeps * steps, len(system.attribute_names))
+        r[:, q] = r_values.repeat(sweeps)
+        meshes = system.mesh_list(z.repeat_interleave(steps, 0), r.to(z.device))
+        v = np.stack([m[0] for m in meshes]).astype(np.float32)  # (M * S, V, 3)
+        gen = mesh_measures(v, faces, closed, up)
+        pred = ridge.predict(v)
+        for p, b in enumerate(names):
+            gen[f"ridge {b}"] = pred[:, p]
+        measure = MEASURE_OF.get(a) if MEASURE_OF.get(a) in gen else f"ridge {a}"
+        shaped = {k: g.reshape(sweeps, steps) for k, g in gen.items()}
+        effect = slider_effect(
+            shaped[measure],
+            {k: x for k, x in shaped.items() if k != measure},
+            real_m[measure],
+            {k: x for k, x in real_m.items() if k != measure},
+            truth[:, q],
+        )
+        near = mesh_distances(v, real).min(axis=1).reshape(sweeps, steps)
+        out[a] = {
+            "measure": measure,
+            "effect_sd": effect["effect_sd"],
+            "ends_inside": effect["ends"]["inside"],
+            "ends": effect["ends"],
+            "height_leakage": effect["leakage"].get("height", {}).get("leakage"),
+            "leakage": {k: x["leakage"] for k, x in effect["leakage"].items()},
+            "nearest_ratio_sweep": float(near.mean() / unit),
+            "nearest_ratio_ends": float(near[:, [0, -1]].mean() / unit),
+            "holdout_nearest_mm": unit,
+        }
+    return out
+
+
+def row(name: str, path: str, dataset, samples: int, control: bool) -> dict:
+    from rank3dgan.evaluation.sample_distribution import distribution_report
+
+    model = load_system(path)
+    t = time.perf_counter()
+    out = {"system": name, "checkpoint": path, "step": int(getattr(model, "step", 0))}
+    out["distribution"] = distribution_report(model, dataset, samples=samples)
+    template = out["distribution"]["distance"] == "per-vertex"
+    if control and model.attribute_names and template:
+        out["control"] = template_control(model, dataset)
+    out["seconds"] = time.perf_counter() - t
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", required=True, help="dataset directory")
+    parser.add_argument("--system", action="append", required=True, metavar="NAME=CKPT")
+    parser.add_argument("--samples", type=int, default=300)
+    parser.add_argument("--label", default="", help="stored with each row (e.g. the recipe)")
+    parser.add_argument("--no-control", action="store_true", help="distribution only")
+    parser.add_argument("--append", action="store_true", help="append to diversity.jsonl")
+    args = parser.parse_args()
+    from rank3dgan.data import load_dataset
+
+    dataset = load_dataset(args.data)
+    for item in args.system:
+        name, _, path = item.partition("=")
+        result = {"label": args.label, "data": args.data,
+                  **row(name, path, dataset, args.samples, not args.no_control)}  # fmt: skip
+        print(json.dumps(result))
+        if args.append:
+            with open(RESULTS / "diversity.jsonl", "a") as f:
+                f.write(json.dumps(result) + "\n")
+
+
+if __name__ == "__main__":
+    main()

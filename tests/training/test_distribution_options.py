@@ -1,0 +1,146 @@
+"""The distribution issue's training options: each shows in the dry run, refuses a combination
+it cannot serve, and changes what it claims in a short run (minibatch std is in the
+coefficient critic's forward pass, the coefficient critic trains and resumes exactly, the chart
+critic skips the steps it should, the least-change penalty shrinks what r moves)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from rank3dgan.cli import main as cli_main
+from rank3dgan.models.coefficient_critic import CoefficientCritic, minibatch_std
+from rank3dgan.trained.config import TrainConfig
+from rank3dgan.training import TrainingError, read_checkpoint, train
+
+QUICK = dict(
+    latent_dim=8,
+    batch_size=8,
+    pair_batch_size=4,
+    encoder_steps=0,
+    log_every=1,
+    eval_every=1000,
+    sample_every=0,
+    checkpoint_every=1000,
+    sample_count=1,
+    sweep_points=2,
+    generator_widths=(8, 8, 8, 8),
+    critic_widths=(8, 8, 8, 8),
+    mlp_widths=(32,),
+    coefficient_critic_widths=(32,),
+    calibrate=False,
+)
+COEF = dict(coefficient_critic_weight=1.0, coefficient_critic_steps=2, minibatch_std=True)
+
+
+@pytest.fixture(scope="module")
+def lite(tmp_path_factory):
+    from rank3dgan.data import prepare_dataset
+
+    root = tmp_path_factory.mktemp("data")
+    return prepare_dataset("anny-body-lite", root / "lite", n_meshes=40, n_pairs=40,
+                           attributes=("weight",)).path  # fmt: skip
+
+
+def test_minibatch_std_makes_the_score_depend_on_the_rest_of_the_batch():
+    torch.manual_seed(0)
+    x = torch.randn(6, 5)
+    spread = torch.cat((x[:1], 3 * torch.randn(5, 5)))
+    with_std = CoefficientCritic(5, 1, (16,), minibatch_std=True)
+    without = CoefficientCritic(5, 1, (16,), minibatch_std=False)
+    # The first sample is the same in both batches; only its companions differ.
+    assert not torch.allclose(with_std(x).score[0], with_std(spread).score[0])
+    torch.testing.assert_close(without(x).score[0], without(spread).score[0])
+    # The rank head never sees the batch statistic.
+    torch.testing.assert_close(with_std(x).rank[0], with_std(spread).rank[0])
+    f = torch.randn(7, 3)
+    expected = f.std(0, unbiased=False).mean()
+    torch.testing.assert_close(minibatch_std(f), expected.expand(7, 1), atol=1e-6, rtol=0)
+    with pytest.raises(ValueError, match="at least 2"):
+        minibatch_std(f[:1])
+
+
+def test_dry_run_shows_the_options(lite, tmp_path, capsys):
+    args = ["train", "--preset", "cpu-body", "--data", str(lite), "--out", str(tmp_path / "r"),
+            "--dry-run", "--set", "coefficient_critic_weight=0.5", "--set", "minibatch_std=true",
+            "--set", "least_change_weight=0.05", "--set", "chart_critic_every=3",
+            "--set", "coefficient_critic_steps=4",
+            "--set", "coefficient_rank_weight=0.2"]  # fmt: skip
+    assert cli_main(args) == 0
+    config = json.loads(capsys.readouterr().out)["config"]
+    assert config["coefficient_critic_weight"] == 0.5 and config["minibatch_std"] is True
+    assert config["least_change_weight"] == 0.05 and config["chart_critic_every"] == 3
+    assert config["coefficient_critic_steps"] == 4 and config["coefficient_rank_weight"] == 0.2
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize(
+    "fields, message",
+    [
+        (dict(generator_output="charts", coefficient_critic_weight=1.0), "basis coefficients"),
+        (dict(generator_output="charts", least_change_weight=0.1), "basis coefficients"),
+        (dict(generator_output="basis:8", least_change_weight=0.1), "pairs_share_z"),
+        (dict(generator_output="basis:8", coefficient_rank_weight=0.1), "coefficient critic"),
+        (dict(generator_output="basis:8", chart_critic_every=0), "chart_critic_every"),
+        (dict(generator_output="basis:8", coefficient_critic_weight=-1.0), ">= 0"),
+    ],
+)
+def test_combinations_it_cannot_serve_are_refused(fields, message):
+    with pytest.raises(TrainingError, match=message):
+        TrainConfig(**fields)
+
+
+def test_coefficient_critic_trains_logs_and_resumes_exactly(lite, tmp_path):
+    overrides = dict(QUICK, **COEF, least_change_weight=0.05, coefficient_rank_weight=0.5)
+    train("cpu-body", lite, tmp_path / "straight", steps=4, overrides=overrides)
+    train("cpu-body", lite, tmp_path / "split", steps=2, overrides=overrides)
+    train("cpu-body", lite, tmp_path / "split", steps=4, overrides=overrides, resume=True)
+    a = read_checkpoint(tmp_path / "straight" / "checkpoint-last.pt")
+    b = read_checkpoint(tmp_path / "split" / "checkpoint-last.pt")
+    assert a["coefficient_critic"] is not None
+    for key in ("generator", "critic", "coefficient_critic", "optim_coefficient_critic"):
+        flat_a = a[key] if key != "optim_coefficient_critic" else a[key]["state"][0]
+        flat_b = b[key] if key != "optim_coefficient_critic" else b[key]["state"][0]
+        for name, value in flat_a.items():
+            assert torch.equal(torch.as_tensor(value), torch.as_tensor(flat_b[name])), (key, name)
+    log = (tmp_path / "straight" / "log.jsonl").read_text()
+    records = [json.loads(x) for x in log.splitlines()]
+    last = [r for r in records if "loss/coef_critic" in r][-1]
+    for key in ("loss/coef_gp", "loss/coef_rank_real", "loss/coef_generator",
+                "loss/coef_rank_fake", "loss/least_change"):  # fmt: skip
+        assert key in last and last[key] == last[key], key  # present, not NaN
+
+
+def test_chart_critic_works_every_nth_step_only(lite, tmp_path):
+    overrides = dict(QUICK, **COEF, chart_critic_every=2)
+    before = None
+    train("cpu-body", lite, tmp_path / "one", steps=1, overrides=overrides)
+    before = read_checkpoint(tmp_path / "one" / "checkpoint-last.pt")["critic"]
+    train("cpu-body", lite, tmp_path / "two", steps=2, overrides=overrides)
+    after_two = read_checkpoint(tmp_path / "two" / "checkpoint-last.pt")["critic"]
+    # Step 0 trains the chart critic, step 1 does not: its weights after 2 steps are those
+    # after 1; the generator's chart-critic terms are logged on step 0 only.
+    for name, value in before.items():
+        assert torch.equal(value, after_two[name]), name
+    records = [json.loads(x) for x in (tmp_path / "two" / "log.jsonl").read_text().splitlines()]
+    by_step = {r["step"]: r for r in records if "loss/generator" in r}
+    assert "loss/rank_fake" in by_step[1] and "loss/rank_fake" not in by_step[2]
+    assert "loss/coef_generator" in by_step[1] and "loss/coef_generator" in by_step[2]
+
+
+def test_least_change_penalty_shrinks_what_r_moves(lite, tmp_path):
+    moved = {}
+    for weight in (0.0, 5.0):
+        overrides = dict(QUICK, **COEF, least_change_weight=weight, lr_generator=1e-2)
+        run = tmp_path / f"lc{weight}"
+        train("cpu-body", lite, run, steps=30, overrides=overrides)
+        from rank3dgan.trained import load_checkpoint
+
+        model = load_checkpoint(run / "checkpoint-last.pt", calibrated=False)
+        z = model.sample_latents(32, seed=1)
+        with torch.no_grad():
+            delta = model.meshes(z, 1.0) - model.meshes(z, -1.0)  # (32, V, 3)
+        moved[weight] = float(delta.norm(dim=-1).mean())
+    assert moved[5.0] < 0.5 * moved[0.0], moved

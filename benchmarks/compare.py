@@ -66,8 +66,10 @@ def card_mean_fid(path: str) -> float | None:
     return card.get("mean_fid")
 
 
-def evaluate_row(dataset_key: str, name: str, path: str, quick: bool) -> dict:
+def evaluate_row(dataset_key: str, name: str, path: str, quick: bool, fcn: str | None) -> dict:
     from rank3dgan.data import load_dataset
+    from rank3dgan.evaluation.fcn import load_fcn
+    from rank3dgan.evaluation.sample_distribution import distribution_report
     from rank3dgan.evaluation.systems import SystemEvalConfig, evaluate_system
 
     spec = DATASETS[dataset_key]
@@ -78,8 +80,13 @@ def evaluate_row(dataset_key: str, name: str, path: str, quick: bool) -> dict:
         else SystemEvalConfig()
     )
     start = time.perf_counter()
-    report = evaluate_system(model, load_dataset(spec["data"]), config, log=print)
+    dataset = load_dataset(spec["data"])
+    report = evaluate_system(model, dataset, config, log=print)
     entry = report["control"].get(spec["attribute"], {})
+    # COV / MMD / 1-NNA and, through the template's W, mean-FID of one set of random samples
+    # (per-vertex for template-topology systems, Chamfer otherwise), with the real ceiling.
+    net = load_fcn(fcn) if fcn else None
+    distribution = distribution_report(model, dataset, samples=40 if quick else 300, fcn=net)
     return {
         "dataset": dataset_key,
         "system": name,
@@ -95,7 +102,9 @@ def evaluate_row(dataset_key: str, name: str, path: str, quick: bool) -> dict:
         "train_minutes": minutes,
         "generation_ms_per_mesh": 1000 * report["generation_seconds_per_mesh"],
         "size_mb": Path(path).stat().st_size / 2**20,
-        "mean_fid": card_mean_fid(path) if kind == "rank3dgan" else None,
+        "mean_fid": (distribution["mean_fid"] or {}).get("generated"),
+        "mean_fid_card": card_mean_fid(path) if kind == "rank3dgan" else None,
+        "distribution": distribution,
         "evaluation_seconds": time.perf_counter() - start,
         "config": report["config"],
         "note": entry.get("note"),
@@ -159,8 +168,10 @@ def table(rows: list[dict], slopes: dict[str, dict[str, float]] | None = None) -
         leaks = LEAKS[key]
         out += [f"### {spec['title']}", ""]
         head = ["system", "effect (SD)", "measure", *[f"leak {x}" for x in leaks]]
-        head += ["nearest real × (mm)", "mean-FID", "train min", "ms / mesh", "MB"]
+        head += ["nearest real × (Chamfer mm)", "distance", "COV", "MMD mm", "1-NNA"]
+        head += ["nearest held-out × (mm)", "mean-FID", "train min", "ms / mesh", "MB"]
         out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        ceilings: dict[str, dict] = {}
         for r in mine:
             near = r["nearest_real"]
             cells = [r["system"], _fmt(r["effect_sd"], "+.2f"), r["effect_measure"] or "–"]
@@ -168,8 +179,17 @@ def table(rows: list[dict], slopes: dict[str, dict[str, float]] | None = None) -
             cells += [
                 f"{_fmt(near['ratio'])} ({near['generated_mm']:.1f} / {near['holdout_mm']:.1f})"
             ]
+            cells += distribution_cells(r.get("distribution"), "generated")
             cells += [_fmt(r.get("mean_fid"), ".3f"), _fmt(r["train_minutes"], ".1f")]
             cells += [_fmt(r["generation_ms_per_mesh"], ".1f"), _fmt(r["size_mb"], ".1f")]
+            out.append("| " + " | ".join(cells) + " |")
+            if r.get("distribution"):
+                ceilings.setdefault(r["distribution"]["distance"], r)
+        for distance, r in sorted(ceilings.items()):
+            d = r["distribution"]
+            cells = [f"real vs real ({distance})", "", "", *[""] * len(leaks), ""]
+            cells += distribution_cells(d, "real")
+            cells += [_fmt((d.get("mean_fid") or {}).get("real"), ".3f"), "", "", ""]
             out.append("| " + " | ".join(cells) + " |")
         slope = (slopes or {}).get(key)
         if slope:
@@ -179,9 +199,24 @@ def table(rows: list[dict], slopes: dict[str, dict[str, float]] | None = None) -
                 "",
                 *[_fmt(abs(slope.get(x, np.nan))) for x in leaks],
             ]
-            out.append("| " + " | ".join(cells + [""] * 5) + " |")
+            out.append("| " + " | ".join(cells + [""] * 11) + " |")
         out.append("")
     return "\n".join(out)
+
+
+def distribution_cells(d: dict | None, which: str) -> list[str]:
+    """distance, COV, MMD, 1-NNA and the nearest held-out ratio of one distribution row."""
+    if not d:
+        return ["–"] * 5
+    g, real = d[which], d["real"]
+    ratio = g["nearest_mm"] / max(real["nearest_mm"], 1e-12)
+    return [
+        d["distance"],
+        _fmt(g["cov"]),
+        _fmt(g["mmd_mm"], ".1f"),
+        _fmt(g["one_nna"]),
+        f"{_fmt(ratio)} ({g['nearest_mm']:.1f})",
+    ]
 
 
 def figure(key: str, rows: list[dict]) -> Path | None:
@@ -222,8 +257,16 @@ on the midline at a height fitted on real meshes (agreement with the landmark me
 real anny-arms bodies: correlation 0.999, RMS 2.4°; arm length is neck to hand tip, not the
 landmark shoulder to wrist). The "real meshes (slope)" row is how far each measure moves per SD
 of the attribute's measure when the real attribute changes: the leakage a slider that follows
-the data exactly would show (heavier bodies are deeper, too). mean-FID needs charts: it is
-the Rank3DGAN model card's number and not measured for the baselines. Train minutes: one CPU
+the data exactly would show (heavier bodies are deeper, too). The distribution columns come
+from one set of 300 random samples (z by each system's recipe, r ~ U(-1, 1) on the user's
+scale) against 300 held-out meshes: COV, MMD and 1-NNA (ideal 0.5) by the exact per-vertex
+distance for systems in the template's correspondence (Rank3DGAN, linear, gmm), and by a
+symmetric Chamfer distance on 1,024 surface points for the others (voxel, AtlasNet), as the
+distance column says; "nearest held-out ×" is the samples' mean distance to their nearest
+held-out mesh over the same for 300 other real meshes. The "real vs real" rows are those 300
+other real (training) meshes against the same held-out ones, the ceiling, once per distance.
+mean-FID is of the same samples' charts through the template's W (chart FCN features;
+template-topology systems only; its real-vs-real row is the floor). Train minutes: one CPU
 thread on the shared 2-core machine (Rank3DGAN: its model card). The figure rows use each
 system's own z drawn with seed 0: a typical sample, not the same z (the systems' codes differ).
 Voxel on anny-arms has no effect: its bodies are fragments in which no hands can be found.
@@ -235,12 +278,14 @@ def main() -> None:
     parser.add_argument("--dataset", choices=sorted(DATASETS))
     parser.add_argument("--system", action="append", default=[], metavar="NAME=CHECKPOINT")
     parser.add_argument("--quick", action="store_true", help="small sizes (a smoke run)")
+    parser.add_argument("--fcn", help="chart FCN of the dataset (`rank3dgan train-fcn`), for "
+                        "mean-FID of template-topology systems")  # fmt: skip
     parser.add_argument("--table", action="store_true", help="write compare.md and the figures")
     args = parser.parse_args()
     torch.set_num_threads(1)
     for item in args.system:
         name, _, path = item.partition("=")
-        row = evaluate_row(args.dataset, name, path, args.quick)
+        row = evaluate_row(args.dataset, name, path, args.quick, args.fcn)
         RESULTS.mkdir(exist_ok=True)
         with ROWS.open("a") as handle:
             handle.write(json.dumps(row) + "\n")

@@ -1,8 +1,8 @@
 """A tiny freshly trained checkpoint for application tests: the cpu-body preset shrunk to a few
 thousand parameters and 3 steps on 40 anny-body-lite meshes (about 5 s on one thread).
 
-The same recipe as tests/apps/conftest.py, as plain functions so that other test folders
-(tests/viewer) can build one without copying it.
+Plain functions, so that any test can build one; tests/conftest.py's ``tiny_run`` builds the one
+the apps and viewer tests share.
 """
 
 from __future__ import annotations

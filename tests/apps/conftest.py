@@ -1,23 +1,24 @@
 """A tiny freshly trained checkpoint (two attributes, a few thousand parameters, ~5 s) shared
-by the generate / edit / transfer tests."""
+by the generate / edit / transfer tests: `tiny_run`, built once per run for these and the
+viewer tests."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-import tinymodels
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tiny_run):
+    from rank3dgan.data import load_dataset
+
+    return load_dataset(tiny_run / "data")
 
 
 @pytest.fixture(scope="session")
-def tiny_dataset(tmp_path_factory):
-    return tinymodels.tiny_dataset(tmp_path_factory.mktemp("apps") / "data")
-
-
-@pytest.fixture(scope="session")
-def tiny_checkpoint(tiny_dataset, tmp_path_factory):
+def tiny_checkpoint(tiny_run):
     """RUN/checkpoint-last.pt of cpu-body shrunk to 3 steps, ranking weight and height."""
-    return tinymodels.tiny_checkpoint(tiny_dataset.path, tmp_path_factory.mktemp("apps") / "run")
+    return tiny_run / "run" / "checkpoint-last.pt"
 
 
 @pytest.fixture(scope="session")

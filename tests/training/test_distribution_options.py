@@ -144,3 +144,25 @@ def test_least_change_penalty_shrinks_what_r_moves(lite, tmp_path):
             delta = model.meshes(z, 1.0) - model.meshes(z, -1.0)  # (32, V, 3)
         moved[weight] = float(delta.norm(dim=-1).mean())
     assert moved[5.0] < 0.5 * moved[0.0], moved
+
+
+def test_latent_skip_starts_g_as_the_gaussian_on_the_coefficients(lite, tmp_path):
+    from rank3dgan.trained import load_checkpoint
+
+    spread = {}
+    for skip in (False, True):
+        overrides = dict(QUICK, latent_skip=skip, latent_dim=48)
+        run = tmp_path / f"skip{skip}"
+        train("cpu-body", lite, run, steps=1, overrides=overrides)
+        model = load_checkpoint(run / "checkpoint-last.pt", calibrated=False)
+        assert model.generator.config.latent_skip is skip
+        z = model.sample_latents(400, seed=0)
+        with torch.no_grad():
+            c = model.generator(z, torch.zeros(400, 1)).coefficients  # (400, K)
+        spread[skip] = c.std(0)
+    # With the skip every whitened coefficient has about the data's unit spread at once.
+    assert float(spread[True].min()) > 0.8 and float(spread[True].max()) < 1.25
+    assert float(spread[False].mean()) < 0.5
+    with pytest.raises(TrainingError, match="latent_skip"):
+        bad = dict(QUICK, generator_output="basis:64", latent_dim=32, latent_skip=True)
+        TrainConfig(**bad).model(24, 32, "sphere", 1)

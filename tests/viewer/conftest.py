@@ -1,20 +1,21 @@
-"""A tiny two-attribute checkpoint (weight, height) shared by the viewer tests."""
+"""A tiny two-attribute checkpoint (weight, height) shared by the viewer tests: `tiny_run`,
+the one the apps tests read too."""
 
 from __future__ import annotations
 
 import pytest
 
-from tinymodels import tiny_checkpoint, tiny_dataset
+
+@pytest.fixture(scope="session")
+def viewer_dataset(tiny_run):
+    from rank3dgan.data import load_dataset
+
+    return load_dataset(tiny_run / "data")
 
 
 @pytest.fixture(scope="session")
-def viewer_dataset(tmp_path_factory):
-    return tiny_dataset(tmp_path_factory.mktemp("viewer") / "data")
-
-
-@pytest.fixture(scope="session")
-def viewer_checkpoint(viewer_dataset, tmp_path_factory):
-    return tiny_checkpoint(viewer_dataset.path, tmp_path_factory.mktemp("viewer") / "run")
+def viewer_checkpoint(tiny_run):
+    return tiny_run / "run" / "checkpoint-last.pt"
 
 
 @pytest.fixture(scope="session")

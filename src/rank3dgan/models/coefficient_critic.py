@@ -48,6 +48,9 @@ class CoefficientCritic(nn.Module):
         num_attributes: A, rank scores.
         widths: hidden widths of the trunk.
         minibatch_std: append the batch std feature before the WGAN head.
+        input_scale: (K,) multiplies the coefficients before the trunk (None: ones). With the
+            basis's stds, normalised to unit RMS, the critic sees metric coefficients, so a
+            direction weighs what it moves the mesh, not one unit each as when whitened.
     """
 
     def __init__(
@@ -56,6 +59,7 @@ class CoefficientCritic(nn.Module):
         num_attributes: int,
         widths: tuple[int, ...] = (256, 256),
         minibatch_std: bool = False,
+        input_scale: Tensor | None = None,
     ) -> None:
         super().__init__()
         if basis_size < 1 or not widths or min(widths) < 1:
@@ -72,6 +76,10 @@ class CoefficientCritic(nn.Module):
         self.score_head = nn.Linear(width + int(minibatch_std), 1)
         self.rank_head = nn.Linear(width, num_attributes)
         self.basis_size = basis_size
+        scale = torch.ones(basis_size) if input_scale is None else input_scale.float().flatten()
+        if scale.shape != (basis_size,):
+            raise ValueError(f"input_scale must have {basis_size} entries, got {scale.shape}")
+        self.register_buffer("input_scale", scale.clone())
 
     def forward(self, coefficients: Tensor) -> CriticOutput:
         """Score coefficients.
@@ -87,7 +95,7 @@ class CoefficientCritic(nn.Module):
             raise ValueError(
                 f"expected coefficients (B, {self.basis_size}), got {tuple(coefficients.shape)}"
             )
-        feature = self.trunk(coefficients)  # (B, F)
+        feature = self.trunk(coefficients * self.input_scale)  # (B, F)
         head_in = feature
         if self.use_minibatch_std:
             head_in = torch.cat((feature, minibatch_std(feature)), dim=1)  # (B, F + 1)

@@ -49,6 +49,9 @@ class TrainConfig:
     and the mesh comes out exactly, without the lift)."""
     mlp_widths: tuple[int, ...] = (256, 256)
     """Hidden widths of the basis generator's MLP (generator_output basis:K)."""
+    latent_skip: bool = False
+    """Basis generator: coefficients = z[:K] + MLP(z, r), so G starts as the Gaussian on the
+    whitened coefficients (the data's mean and covariance) and the GAN learns the rest."""
     calibrate: bool = False
     """Map the user's r in [-1, 1] onto the range of r where the median rank score of G(z, r)
     lies between the real training meshes' 2nd and 98th percentile scores (fitted after the
@@ -115,6 +118,11 @@ class TrainConfig:
     """Hidden widths of the coefficient critic's MLP."""
     coefficient_critic_lr: float = 2e-4
     """Adam learning rate of the coefficient critic."""
+    coefficient_critic_input: str = "whitened"
+    """What the coefficient critic sees: "whitened" coefficients (unit variance each) or
+    "metric" ones (scaled by the basis stds, normalised to unit RMS), so that a direction
+    counts as much as it moves the mesh and the critic's Wasserstein distance follows the
+    per-vertex distance."""
     minibatch_std: bool = False
     """The coefficient critic's WGAN head also sees the batch's feature std (ProGAN's minibatch
     standard deviation), so a collapsed batch is told from a diverse one."""
@@ -202,6 +210,11 @@ class TrainConfig:
                 "coefficient_rank_weight needs the coefficient critic "
                 "(coefficient_critic_weight > 0)"
             )
+        if self.coefficient_critic_input not in ("whitened", "metric"):
+            raise TrainingError(
+                "coefficient_critic_input must be 'whitened' or 'metric', got "
+                f"{self.coefficient_critic_input!r}"
+            )
         for name in ("coefficient_critic_steps", "chart_critic_every"):
             if getattr(self, name) < 1:
                 raise TrainingError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -261,6 +274,7 @@ class TrainConfig:
                 output="charts" if self.basis_size is None else "basis",
                 basis_size=self.basis_size or 64,
                 mlp_widths=tuple(self.mlp_widths),
+                latent_skip=self.latent_skip and self.basis_size is not None,
             )
         except (ValueError, TypeError) as exc:
             raise TrainingError(f"model configuration: {exc}") from None

@@ -273,8 +273,11 @@ def train(
             ctx.real_coefficients = basis.coefficients(data.verts).to(dev)
         with torch.random.fork_rng(devices=[]):  # its own seed; the run's RNG goes on as before
             torch.manual_seed(config.seed + 7)
+            scale = None
+            if config.coefficient_critic_input == "metric":
+                scale = basis.std / basis.std.square().mean().sqrt()
             Dc = CoefficientCritic(
-                basis.size, num_attr, config.coefficient_critic_widths, config.minibatch_std
+                basis.size, num_attr, config.coefficient_critic_widths, config.minibatch_std, scale
             ).to(dev)
         opt_c = torch.optim.Adam(Dc.parameters(), lr=config.coefficient_critic_lr,
                                  betas=config.betas)  # fmt: skip

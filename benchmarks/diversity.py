@@ -108,15 +108,48 @@ def row(name: str, path: str, dataset, samples: int, control: bool) -> dict:
     return out
 
 
+def _f(x, spec: str = ".2f") -> str:  # noqa: ANN001
+    return "–" if x is None else format(x, spec)
+
+
+def table(rows: list[dict]) -> str:
+    """Markdown rows of diversity.jsonl: one per (label, system), in the order they came."""
+    head = ["row", "system", "step", "COV", "1-NNA", "MMD mm", "nearest held-out mm"]
+    head += ["effect SD", "ends inside", "height leak", "sweep nearest ×", "ends nearest ×"]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    ceiling = None
+    for r in rows:
+        d = r["distribution"]
+        g = d["generated"]
+        ceiling = ceiling or d["real"]
+        c = next(iter(r.get("control", {}).values()), {})
+        cells = [r.get("label", ""), r["system"], str(r["step"]), _f(g["cov"]), _f(g["one_nna"]),
+                 _f(g["mmd_mm"], ".1f"), _f(g["nearest_mm"], ".1f"),
+                 _f(c.get("effect_sd"), "+.2f"), str(c.get("ends_inside", "–")),
+                 _f(c.get("height_leakage")), _f(c.get("nearest_ratio_sweep")),
+                 _f(c.get("nearest_ratio_ends"))]  # fmt: skip
+        out.append("| " + " | ".join(cells) + " |")
+    if ceiling:
+        cells = ["ceiling", "real vs real", "", _f(ceiling["cov"]), _f(ceiling["one_nna"])]
+        cells += [_f(ceiling["mmd_mm"], ".1f"), _f(ceiling["nearest_mm"], ".1f")] + [""] * 5
+        out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--data", required=True, help="dataset directory")
-    parser.add_argument("--system", action="append", required=True, metavar="NAME=CKPT")
+    parser.add_argument("--data", help="dataset directory")
+    parser.add_argument("--system", action="append", default=[], metavar="NAME=CKPT")
+    parser.add_argument("--table", action="store_true", help="print diversity.jsonl as markdown")
     parser.add_argument("--samples", type=int, default=300)
     parser.add_argument("--label", default="", help="stored with each row (e.g. the recipe)")
     parser.add_argument("--no-control", action="store_true", help="distribution only")
     parser.add_argument("--append", action="store_true", help="append to diversity.jsonl")
     args = parser.parse_args()
+    if args.table:
+        lines = (RESULTS / "diversity.jsonl").read_text().splitlines()
+        print(table([json.loads(x) for x in lines if x.strip()]))
+        return
     from rank3dgan.data import load_dataset
 
     dataset = load_dataset(args.data)

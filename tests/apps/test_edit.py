@@ -121,3 +121,19 @@ def test_correspondence_check_refuses_with_the_reason(template, change, message)
     verts, faces = change(*template)
     with pytest.raises(MeshError, match=message):
         check_correspondence(verts, faces, *template, "in.obj")
+
+
+def test_transfer_and_edit_refuse_an_existing_file_without_overwrite(
+    tiny_checkpoint, real_meshes, tmp_path
+):
+    light, heavy = real_meshes
+    out = tmp_path / "taken.obj"
+    out.write_text("keep me\n")
+    with pytest.raises(FileExistsError, match="--overwrite"):
+        transfer(tiny_checkpoint, heavy, light, out, attribute="weight")
+    with pytest.raises(FileExistsError, match="--overwrite"):
+        edit(tiny_checkpoint, light, out, attribute="weight", to=0.5)
+    assert out.read_text() == "keep me\n"
+    transfer(tiny_checkpoint, heavy, light, out, attribute="weight", overwrite=True)
+    assert read_mesh(out)[0].shape[1] == 3
+    edit(tiny_checkpoint, light, out, attribute="weight", to=0.5, overwrite=True)

@@ -87,7 +87,7 @@ def edit(
     elif steps < 2:
         raise ValueError(f"--steps must be >= 2 (each sweep includes its ends), got {steps}")
     if single_file:
-        check_writable_file(out)
+        check_writable_file(out, overwrite)
     loaded = load_model(checkpoint, device)
     loaded.require_correspondence("edit")
     column = loaded.default_attribute(attribute)
@@ -162,6 +162,7 @@ def transfer(
     fmt: str | None = None,
     units: str = "m",
     device: str = "cpu",
+    overwrite: bool = False,
 ) -> GenerateResult:
     """Give the target mesh the reference mesh's value of one attribute: G(z_target, r) with
     r = the target's encoded r, the attribute replaced by the reference's (clipped to [-1, 1]).
@@ -169,15 +170,17 @@ def transfer(
     Args:
         out: the output mesh file (written atomically); its suffix picks the format unless
             ``fmt`` is given.
+        overwrite: replace an existing ``out`` (refused otherwise, as ``edit`` and
+            ``generate`` refuse theirs).
 
     Raises:
         ValueError: unknown attribute, wrong mesh topology / units, no format.
-        OSError: ``out`` cannot be written.
+        OSError: ``out`` cannot be written, or exists without ``overwrite``.
     """
     fmt = check_format(fmt) if fmt else format_of(out)
     if fmt is None:
         raise ValueError(f"{out}: end the output name with .obj, .ply or .glb (or pass --format)")
-    check_writable_file(out)
+    check_writable_file(out, overwrite)
     loaded = load_model(checkpoint, device)
     loaded.require_correspondence("transfer")
     column = loaded.default_attribute(attribute)

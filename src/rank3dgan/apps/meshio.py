@@ -271,16 +271,24 @@ def staged_dir(out: str | os.PathLike, overwrite: bool = False) -> Iterator[Path
         raise
 
 
-def check_writable_file(path: str | os.PathLike) -> Path:
+def check_writable_file(path: str | os.PathLike, overwrite: bool = True) -> Path:
     """``path`` if a file can be created there (its folder exists and is writable).
 
+    Args:
+        overwrite: whether an existing file may be replaced.
+
     Raises:
-        OSError: the folder is missing or read-only, or ``path`` is a folder.
+        OSError: the folder is missing or read-only, ``path`` is a folder, or it exists and
+            ``overwrite`` is False (FileExistsError).
     """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if path.is_dir():
         raise IsADirectoryError(f"{path}: is a folder; give a file name such as out.obj")
+    if not overwrite and path.exists():
+        raise FileExistsError(
+            f"{path}: exists; pass --overwrite to replace it or choose another --out"
+        )
     if not folder.is_dir():
         raise FileNotFoundError(f"{path}: folder {folder} does not exist; create it first")
     try:

@@ -78,6 +78,7 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
         fmt=args.format,
         units=args.units,
         device=args.device,
+        overwrite=args.overwrite,
     )
     info = result.info
     print(
@@ -178,4 +179,5 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     tr.add_argument("--target", required=True, help="mesh that receives it")
     tr.add_argument("--attribute", metavar="NAME", help="attribute (default: the only one)")
     tr.add_argument("--out", required=True, help="output mesh file (.obj, .ply or .glb)")
+    tr.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     tr.set_defaults(func=_cmd_transfer)

@@ -18,8 +18,9 @@ import tinymodels  # noqa: E402
 from testmeshes import OCTA_TRIPLETS, bumpy_sphere, disk_patch, extreme_landmarks  # noqa: E402
 
 FIRST = "tests/training/test_learning.py"
-"""The longest chain of the suite (about a third of its CPU time): it starts first, so its
-worker builds the anny cache (fresh clone) and then trains while the others run the rest."""
+"""The longest file of the suite (its fixture trains for minutes on one core): it starts first,
+so its worker builds the anny cache (fresh clone) and then trains while the others run the
+rest."""
 
 ANNY_FREE = frozenset(
     f"tests/{name}.py"
@@ -34,19 +35,23 @@ ANNY_FREE = frozenset(
         "geometry/test_flatten", "geometry/test_mesh_checks", "geometry/test_raster_operators",
         "geometry/test_voxelize",
         "models/test_basis", "models/test_landmark_layer", "models/test_losses",
-        "models/test_model_layers",
+        "models/test_model_layers", "models/test_networks",
         "training/test_monitor", "training/test_rank_head",
     )
 )  # fmt: skip
-"""Test files that never load an anny model (each passes with RANK3DGAN_CACHE=/proc/none). They
-run next, while the first worker builds the anny cache; every other test waits for that build
-before its fixtures are set up. A file that starts using anny must leave this list."""
+"""Test files that never load an anny model: they run next, while the first worker builds the
+anny cache, and every other test waits for that build before its fixtures are set up. A file
+that starts using anny must leave this list; the check is that the listed files pass with
+RANK3DGAN_CACHE=/proc/none, where any anny load fails."""
 
 SLOW = (
     "tests/training/test_train.py",
     "tests/apps/test_shipped.py",
     "tests/cli/test_cli_data.py",
     "tests/evaluation/test_slider_measures.py",
+    "tests/evaluation/test_sample_distribution.py",
+    "tests/evaluation/test_evaluate.py",
+    "tests/training/test_distribution_options.py",
     "tests/baselines/test_cli_baselines.py",
 )
 """The longest of the remaining files (measured), started before the short ones so that no

@@ -160,9 +160,10 @@ def test_latent_skip_starts_g_as_the_gaussian_on_the_coefficients(lite, tmp_path
         with torch.no_grad():
             c = model.generator(z, torch.zeros(400, 1)).coefficients  # (400, K)
         spread[skip] = c.std(0)
-    # With the skip every whitened coefficient has about the data's unit spread at once.
+    # With the skip every whitened coefficient z reaches (all 35: latent_dim 48 > K) has
+    # about the data's unit spread at once.
+    assert len(spread[True]) == 35
     assert float(spread[True].min()) > 0.8 and float(spread[True].max()) < 1.25
     assert float(spread[False].mean()) < 0.5
     with pytest.raises(TrainingError, match="latent_skip"):
-        bad = dict(QUICK, generator_output="basis:64", latent_dim=32, latent_skip=True)
-        TrainConfig(**bad).model(24, 32, "sphere", 1)
+        TrainConfig(generator_output="charts", latent_skip=True)

@@ -26,6 +26,7 @@ from rank3dgan.training import (
     read_checkpoint,
     train,
 )
+from rank3dgan.training.config import COEFFICIENT_OPTIONS_OFF
 
 QUICK = dict(
     latent_dim=8,
@@ -86,9 +87,8 @@ def test_preset_trains_saves_resumes_and_generates(preset, datasets, tmp_path):
     extra = {"landmark_start_epoch": 0} if preset == "paper-body64" else {}
     if preset == "cpu-body-global-scale":  # G predicts per-chart log-scales, D sees them
         preset = "cpu-body"
-        extra = {"normalization": "per-mesh", "global_scale": True, "generator_output": "charts"}
-    if preset == "cpu-body-charts":  # the reference's pixel head on the CPU preset
-        preset, extra = "cpu-body", {"generator_output": "charts"}
+        extra = {"normalization": "per-mesh", "global_scale": True, "generator_output": "charts",
+                 **COEFFICIENT_OPTIONS_OFF}  # fmt: skip
     if preset == "paper-body64-residual":  # landmark layer on deviations + mean chart, rank GP
         preset = "paper-body64"
         extra = {"landmark_start_epoch": 0, "normalization": "residual", "rank_gp_weight": 1.0}

@@ -160,8 +160,9 @@ class BasisGenerator(nn.Module):
         """
         r = checked_inputs(self.config, z, r)
         c = self.mlp(torch.cat((z, r), dim=1))  # (B, K) whitened coefficients
-        if self.config.latent_skip:  # G starts as N(0, I) on the whitened coefficients
-            c = c + z[:, : c.shape[1]]
+        if self.config.latent_skip:  # G starts as N(0, I) on the leading whitened coefficients
+            m = min(z.shape[1], c.shape[1])
+            c = torch.cat((c[:, :m] + z[:, :m], c[:, m:]), dim=1)
         charts = (c @ self.chart_basis).reshape(-1, *self.chart_mean.shape) + self.chart_mean
         verts = self.mesh_mean + torch.einsum("bk,kvc->bvc", c, self.mesh_basis)
         return GeneratorOutput(charts, None, verts, c)

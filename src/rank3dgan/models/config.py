@@ -50,9 +50,9 @@ class GeneratorConfig:
     mlp_widths: tuple[int, ...] = (256, 256)
     """Hidden widths of the basis generator's MLP (``output == "basis"``)."""
     latent_skip: bool = False
-    """Basis output: add z's first ``basis_size`` entries to the MLP's coefficients, so G
-    starts as the Gaussian on the whitened coefficients (the data's own mean and covariance)
-    and the GAN learns the rest (needs latent_dim >= basis_size)."""
+    """Basis output: add z's first m = min(latent_dim, basis_size) entries to the MLP's first
+    m coefficients, so G starts as the Gaussian on the leading whitened coefficients (the
+    data's own mean and covariance there) and the GAN learns the rest."""
 
     def __post_init__(self) -> None:
         _check_sizes(self.chart_size, self.widths, "generator")
@@ -60,11 +60,8 @@ class GeneratorConfig:
             raise ValueError(f"output must be 'charts' or 'basis', got {self.output!r}")
         if self.output == "basis" and self.basis_size < 1:
             raise ValueError(f"basis_size must be >= 1, got {self.basis_size}")
-        if self.latent_skip and (self.output != "basis" or self.latent_dim < self.basis_size):
-            raise ValueError(
-                f"latent_skip needs basis output and latent_dim >= basis_size, got output "
-                f"{self.output!r}, latent_dim {self.latent_dim}, basis_size {self.basis_size}"
-            )
+        if self.latent_skip and self.output != "basis":
+            raise ValueError(f"latent_skip needs basis output, got output {self.output!r}")
         if self.chart_kind not in ("sphere", "disk"):
             raise ValueError(f"chart_kind must be 'sphere' or 'disk', got {self.chart_kind!r}")
         if self.projection not in ("max", "mean"):

@@ -50,8 +50,9 @@ class TrainConfig:
     mlp_widths: tuple[int, ...] = (256, 256)
     """Hidden widths of the basis generator's MLP (generator_output basis:K)."""
     latent_skip: bool = False
-    """Basis generator: coefficients = z[:K] + MLP(z, r), so G starts as the Gaussian on the
-    whitened coefficients (the data's mean and covariance) and the GAN learns the rest."""
+    """Basis generator: coefficients = z[:m] + MLP(z, r) with m = min(latent_dim, K), so G
+    starts as the Gaussian on the leading whitened coefficients (the data's mean and
+    covariance there) and the GAN learns the rest."""
     calibrate: bool = False
     """Map the user's r in [-1, 1] onto the range of r where the median rank score of G(z, r)
     lies between the real training meshes' 2nd and 98th percentile scores (fitted after the
@@ -197,6 +198,11 @@ class TrainConfig:
             value = getattr(self, name)
             if value is not None and value < 0:
                 raise TrainingError(f"{name} must be >= 0, got {value}")
+        if self.latent_skip and self.basis_size is None:
+            raise TrainingError(
+                "latent_skip adds z to basis coefficients; set generator_output=basis:64 or "
+                "latent_skip=false"
+            )
         uses_coefficients = self.coefficient_critic_weight > 0 or self.least_change_weight > 0
         if uses_coefficients and self.basis_size is None:
             raise TrainingError(
@@ -274,7 +280,7 @@ class TrainConfig:
                 output="charts" if self.basis_size is None else "basis",
                 basis_size=self.basis_size or 64,
                 mlp_widths=tuple(self.mlp_widths),
-                latent_skip=self.latent_skip and self.basis_size is not None,
+                latent_skip=self.latent_skip,
             )
         except (ValueError, TypeError) as exc:
             raise TrainingError(f"model configuration: {exc}") from None

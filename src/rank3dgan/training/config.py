@@ -23,6 +23,7 @@ from rank3dgan.trained.config import (
 )
 
 __all__ = [
+    "COEFFICIENT_OPTIONS_OFF",
     "NORMALIZATIONS",
     "TRAIN_PRESETS",
     "TrainConfig",
@@ -66,6 +67,21 @@ _BODY_CPU = dict(
     # head drifts away from the data while its rank loss grows. The calibration maps the
     # slider onto the real score range.
     generator_output="basis:64",
+    # The distribution issue's ablation (benchmarks/results/diversity.md): the chart critic
+    # alone drops modes (COV 0.40, 1-NNA 0.78 on 300 random samples). G now starts as the
+    # Gaussian on the whitened coefficients (latent_skip); a cheap MLP critic on the metric
+    # coefficients, with minibatch std, takes 5 steps per generator step, and its rank head
+    # orders G's pairs; the chart critic (the paper's) trains every 4th step; a least-change
+    # penalty keeps r from moving the mesh more than the ranking needs. At step 600 of the
+    # same seed: COV 0.54, 1-NNA 0.58, volume +1.0 SD, height leakage 0.07.
+    latent_skip=True,
+    coefficient_critic_weight=1.0,
+    coefficient_critic_steps=5,
+    coefficient_critic_input="metric",
+    minibatch_std=True,
+    coefficient_rank_weight=1.0,
+    chart_critic_every=4,
+    least_change_weight=0.05,
     calibrate=True,
     steps=1200,
     encoder_steps=500,
@@ -73,6 +89,15 @@ _BODY_CPU = dict(
     sample_every=400,
     checkpoint_every=200,
 )
+COEFFICIENT_OPTIONS_OFF = dict(
+    latent_skip=False,
+    coefficient_critic_weight=0.0,
+    coefficient_rank_weight=0.0,
+    least_change_weight=0.0,
+    chart_critic_every=1,
+)
+"""The basis-coefficient options of the CPU presets, switched off: what a CPU preset needs
+besides ``generator_output=charts`` to run the paper's convolutional chart head."""
 _FACE_CPU = dict(
     _BODY_CPU,
     data_source="anny-face",
@@ -104,6 +129,11 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
     # need more than 32^2 pixels), half the body's widths: about 1/4 of its FLOPs per step.
     "cpu-face": TrainConfig(**_FACE_CPU),
 }
+# The paper's convolutional chart head on the CPU body preset (the pixel head of the control
+# issue's ablation; the coefficient critic needs basis coefficients, so it is off).
+TRAIN_PRESETS["cpu-body-charts"] = TrainConfig(
+    **{**_BODY_CPU, **COEFFICIENT_OPTIONS_OFF, "generator_output": "charts"}
+)
 for _name in ("paper-body64", "paper-face128", "cpu-body", "cpu-face"):
     # Unconditional baselines (evaluation issue): the same model without ranking.
     TRAIN_PRESETS[f"{_name}-uncond"] = dataclasses.replace(TRAIN_PRESETS[_name], attributes=())

@@ -2,12 +2,18 @@
 
 1. resolve the config against the dataset; write ``RUN/config.json`` first;
 2. charts from the dataset's vertices through W on the device; fit the normalisation;
-3. build G, D, E, the EMA of G and the optimizers; restore everything on ``--resume``;
-4. GAN phase, per step: n_critic critic steps
-   L_D = mean D(G(z, r)) - mean D(x) + lambda GP + L_rank(real pairs, fresh every batch),
-   then one generator step L_G = -mean D(G(z, r)) + nu L_rank(G pairs, 1[r1 > r2]);
+3. build G, D, E (and the coefficient critic D_c when it is on), the EMA of G and the
+   optimizers; restore everything on ``--resume``;
+4. GAN phase, per step: every ``chart_critic_every`` steps n_critic chart-critic steps
+   L_D = mean D(G(z, r)) - mean D(x) + lambda GP + L_rank(real pairs, fresh every batch);
+   ``coefficient_critic_steps`` steps of D_c on the basis coefficients; then one generator
+   step L_G = -mean D(G(z, r)) + nu L_rank(G pairs, 1[r1 > r2]) (+ D_c's terms and the
+   least-change penalty);
 5. encoder phase: ||G(E(x)) - x||^2 on real charts (+ ||E(G(z, r)) - (z, r)||^2), G frozen;
 6. logs, evaluations, sample renders and atomic checkpoints along the way and at the end.
+
+The arithmetic of each step is in :mod:`rank3dgan.training.steps`; resuming (RNG states, the
+fields a resumed run may change) in :mod:`rank3dgan.training.resume`.
 """
 
 from __future__ import annotations

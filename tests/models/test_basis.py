@@ -67,6 +67,8 @@ def test_basis_generator_charts_are_the_normalised_charts_of_its_mesh(
     assert out.charts.shape == (3, k, 3, n, n) and out.verts.shape == (3, *base.shape)
     expected = norm.normalize(sample_charts(w, out.verts, n))[0]
     torch.testing.assert_close(out.charts, expected, atol=1e-4, rtol=1e-4)
+    # The coefficients it reports are the mesh's own.
+    torch.testing.assert_close(basis.meshes(out.coefficients), out.verts, atol=1e-5, rtol=0)
     # Gradients reach the MLP through the charts.
     out.charts.sum().backward()
     assert all(p.grad is not None for p in G.parameters())

@@ -58,8 +58,8 @@ def assert_landmark_consistent(s: LandmarkStructure, charts: torch.Tensor) -> No
 def test_generator_output_is_invariant_zero_mean_and_landmark_consistent(projection):
     g, _, cfg = tiny_models(projection=projection, landmark_gamma=0.0)
     g.eval()
-    charts, log_scale, verts = g(*sample(cfg))
-    assert verts is None  # the chart generator makes no mesh of its own
+    charts, log_scale, verts, coefficients = g(*sample(cfg))
+    assert verts is None and coefficients is None  # the chart generator makes no mesh
     assert charts.shape == (4, 3, 3, 8, 8) and log_scale is None
     for image in orbit(charts, "sphere"):
         assert torch.equal(image, charts)

@@ -113,27 +113,28 @@ def _f(x, spec: str = ".2f") -> str:  # noqa: ANN001
 
 
 def table(rows: list[dict]) -> str:
-    """Markdown rows of diversity.jsonl: one per (label, system), in the order they came."""
+    """Markdown tables of diversity.jsonl: one per dataset, a row per (label, system) in the
+    order they came, and the dataset's real-vs-real ceiling last."""
     head = ["row", "system", "step", "COV", "1-NNA", "MMD mm", "nearest held-out mm"]
     head += ["effect SD", "ends inside", "height leak", "sweep nearest ×", "ends nearest ×"]
-    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    ceiling = None
-    for r in rows:
-        d = r["distribution"]
-        g = d["generated"]
-        ceiling = ceiling or d["real"]
-        c = next(iter(r.get("control", {}).values()), {})
-        cells = [r.get("label", ""), r["system"], str(r["step"]), _f(g["cov"]), _f(g["one_nna"]),
-                 _f(g["mmd_mm"], ".1f"), _f(g["nearest_mm"], ".1f"),
-                 _f(c.get("effect_sd"), "+.2f"), str(c.get("ends_inside", "–")),
-                 _f(c.get("height_leakage")), _f(c.get("nearest_ratio_sweep")),
-                 _f(c.get("nearest_ratio_ends"))]  # fmt: skip
-        out.append("| " + " | ".join(cells) + " |")
-    if ceiling:
-        cells = ["ceiling", "real vs real", "", _f(ceiling["cov"]), _f(ceiling["one_nna"])]
-        cells += [_f(ceiling["mmd_mm"], ".1f"), _f(ceiling["nearest_mm"], ".1f")] + [""] * 5
-        out.append("| " + " | ".join(cells) + " |")
-    return "\n".join(out) + "\n"
+    out = []
+    for data in dict.fromkeys(r["data"] for r in rows):
+        mine = [r for r in rows if r["data"] == data]
+        out += [f"### {data}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for r in mine:
+            g = r["distribution"]["generated"]
+            c = next(iter(r.get("control", {}).values()), {})
+            cells = [r.get("label", ""), r["system"], str(r["step"]), _f(g["cov"]),
+                     _f(g["one_nna"]), _f(g["mmd_mm"], ".1f"), _f(g["nearest_mm"], ".1f"),
+                     _f(c.get("effect_sd"), "+.2f"), str(c.get("ends_inside", "–")),
+                     _f(c.get("height_leakage")), _f(c.get("nearest_ratio_sweep")),
+                     _f(c.get("nearest_ratio_ends"))]  # fmt: skip
+            out.append("| " + " | ".join(cells) + " |")
+        real = mine[0]["distribution"]["real"]
+        cells = ["ceiling", "real vs real", "", _f(real["cov"]), _f(real["one_nna"])]
+        cells += [_f(real["mmd_mm"], ".1f"), _f(real["nearest_mm"], ".1f")] + [""] * 5
+        out += ["| " + " | ".join(cells) + " |", ""]
+    return "\n".join(out)
 
 
 def main() -> None:

@@ -29,6 +29,9 @@ TINY_BASIS = dict(  # the cpu-body critic, small batches: ~1 min of one core for
     sample_count=2,
     sweep_points=3,
     calibrate=True,
+    # The chart critic's rank head is what evaluate's ranking accuracy reads: train it every
+    # step here (the cpu presets do every 4th, over 1,200 steps).
+    chart_critic_every=1,
 )
 STEPS = 200
 """Measured with G at lr 4e-4: held-out rank accuracy 0.64 at step 100, 0.99 at step 150."""
@@ -59,11 +62,27 @@ def test_training_learns_to_rank_and_to_move_volume(learned, learning_data):
     assert report["ranking_accuracy"]["weight"]["accuracy"] > 0.8  # chance is 0.5
     control = report["control"]["weight"]
     assert control["effect_measure"] == "volume" and control["effect_trusted"]
-    assert control["effect_sd"] > 0.1, control["effect_sd"]
+    # Measured +0.75 SD of volume after 200 steps (0.99 held-out rank accuracy).
+    assert control["effect_sd"] > 0.4, control["effect_sd"]
     # The basis head keeps meshes in the data's span: within a few times the held-out meshes'
     # distance (measured 1.76 here after 200 steps on 180 training meshes; the chart head of
     # round two was 8.6x after 2,000 steps on 2,700).
     assert report["nearest_real"]["ratio"] < 3.0
+
+
+def test_training_learns_the_distribution_not_one_mode(learned, learning_data):
+    """A collapsed generator stays in the data's span too, so the nearest-real ratio cannot
+    see it; the distribution metrics of random samples against held-out meshes can."""
+    from rank3dgan.data import load_dataset
+    from rank3dgan.evaluation.sample_distribution import distribution_report
+
+    report = distribution_report(load_checkpoint(learned), load_dataset(learning_data), 60)
+    gen, real = report["generated"], report["real"]
+    # Measured on 60 random samples after 200 steps: COV 0.45, 1-NNA 0.61, MMD 16.5 mm; other
+    # real meshes: 0.58, 0.50, 13.8 mm. Ten meshes near the mean would cover at most 10 / 60.
+    assert gen["cov"] >= 0.3, gen
+    assert gen["one_nna"] <= 0.75, gen
+    assert gen["mmd_mm"] <= 1.5 * real["mmd_mm"], (gen, real)
 
 
 def test_encoder_round_trip_of_a_trained_tiny_model(learned, learning_data):

@@ -23,6 +23,11 @@ MODELS = {  # name -> (prepare source, source options)
 }
 LEAK_MEASURES = {"anny-face": ("height", "width", "depth")}
 """Leakage the cards bound, per source (default: height and overall size)."""
+LEAK_TARGETS = {"anny-face": {"height": 0.2, "width": 0.2, "depth": 0.2}}
+"""DESIGN.md §7 leakage targets per source (default: body height 0.1)."""
+TARGETS = {"effect_sd": 1.0, "sweep_ratio": 1.5, "random_ratio": 1.5, "cov": 0.5, "one_nna": 0.65}
+"""DESIGN.md §7 targets a card reports as met or not (``targets_met``); the shipped-model test
+asserts each met one on a fresh re-measurement."""
 
 
 def card(name: str, source: str, options: dict | None, report: dict) -> tuple[dict, list[str]]:
@@ -31,7 +36,20 @@ def card(name: str, source: str, options: dict | None, report: dict) -> tuple[di
     for attribute in report["attributes"]:
         c = report["control"][attribute]
         leak = {m: c["leakage"][m]["leakage"] for m in measures if m in c["leakage"]}
+        leak_targets = LEAK_TARGETS.get(source, {"height": 0.1})
         sliders[attribute] = {
+            "targets_met": {
+                "effect_sd": c["effect_sd"] >= TARGETS["effect_sd"],
+                "ends_inside": bool(c["ends"]["inside"]),
+                "sweep_ratio": c["sweep_nearest_real_ratio"] <= TARGETS["sweep_ratio"],
+                # weight's height target only: other sliders move height in real data too
+                **{
+                    f"leakage {m}": leak[m] <= t
+                    for m, t in leak_targets.items()
+                    if m in leak and (source == "anny-face" or attribute == "weight")
+                },
+            },
+            "leakage_targets": leak_targets,
             "measure": c["effect_measure"],
             "effect_sd": round(c["effect_sd"], 3),
             "leakage": {m: round(v, 3) for m, v in leak.items()},
@@ -58,6 +76,12 @@ def card(name: str, source: str, options: dict | None, report: dict) -> tuple[di
         "sliders": sliders,
         "cov": round(report["cov"], 3),
         "one_nna": round(report["one_nna"], 3),
+        "targets": TARGETS,
+        "targets_met": {
+            "cov": report["cov"] >= TARGETS["cov"],
+            "one_nna": report["one_nna"] <= TARGETS["one_nna"],
+            "random_ratio": report["nearest_real"]["ratio"] <= TARGETS["random_ratio"],
+        },
         "nearest_real_ratio": round(report["nearest_real"]["ratio"], 3),
         "reconstruction_mm": round(report["reconstruction_mm"], 2),
         "mean_fid": round(report["mean_fid_matched"], 4),

@@ -71,6 +71,50 @@ def test_shipped_slider_meets_its_model_card_on_independent_measures(name, tmp_p
         for measure, limit in expected["leakage_at_most"].items():
             assert control["leakage"][measure]["leakage"] <= limit, (measure, control["leakage"])
         assert control["sweep_nearest_real_ratio"] <= expected["sweep_ratio_at_most"]
+        # Each DESIGN.md §7 target the card reports as met holds on this re-measurement too.
+        met = expected.get("targets_met", {})
+        if met.get("effect_sd"):
+            assert effect >= card["targets"]["effect_sd"], effect
+        if met.get("ends_inside"):
+            assert control["ends"]["inside"], control["ends"]
+        if met.get("sweep_ratio"):
+            assert control["sweep_nearest_real_ratio"] <= card["targets"]["sweep_ratio"]
+        for key, ok in met.items():
+            if ok and key.startswith("leakage "):
+                measure = key.removeprefix("leakage ")
+                value = control["leakage"][measure]["leakage"]
+                assert value <= expected["leakage_targets"][measure], (measure, value)
+    if card.get("targets_met", {}).get("random_ratio"):
+        assert report["nearest_real"]["ratio"] <= card["targets"]["random_ratio"]
+
+
+@pytest.mark.parametrize("name", [n for n, _ in SHIPPED])
+def test_shipped_random_samples_cover_the_data_as_the_card_says(name, tmp_path):
+    """COV and 1-NNA of 60 random samples against 60 fresh held-out meshes, per-vertex,
+    through ``distribution_report`` (what benchmarks/diversity.py and compare.py use): each
+    target the card reports as met holds within the sampling error of 60 meshes (0.05; the
+    real-vs-real figures on these sets sit 0.03-0.08 from their 300-mesh values)."""
+    import json
+
+    from rank3dgan.data import prepare_dataset
+    from rank3dgan.evaluation.sample_distribution import distribution_report
+    from rank3dgan.trained import load_checkpoint
+
+    path = _shipped(name)
+    card = json.loads(CARDS.read_text())[name]
+    met = card.get("targets_met", {})
+    if not (met.get("cov") or met.get("one_nna")):
+        pytest.skip(f"{name}'s card reports no distribution target as met")
+    data = prepare_dataset(
+        card["source"], tmp_path / "data", n_meshes=300, n_pairs=60, holdout=0.2, seed=12,
+        attributes=tuple(card["attributes"]), source_options=card.get("source_options"),
+    )  # fmt: skip
+    report = distribution_report(load_checkpoint(path), data, samples=60)
+    gen = report["generated"]
+    if met.get("cov"):
+        assert gen["cov"] >= card["targets"]["cov"] - 0.05, (gen, report["real"])
+    if met.get("one_nna"):
+        assert gen["one_nna"] <= card["targets"]["one_nna"] + 0.05, (gen, report["real"])
 
 
 @pytest.mark.parametrize(("name", "attribute"), SHIPPED)

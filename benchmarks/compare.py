@@ -224,7 +224,10 @@ def figure(key: str, rows: list[dict]) -> Path | None:
     from rank3dgan.evaluation.systems import as_system
     from rank3dgan.render import render_grid, save_png
 
-    mine = [r for r in rows if r["dataset"] == key]
+    mine = [r for r in rows if r["dataset"] == key and Path(r["checkpoint"]).is_file()]
+    missing = [r["system"] for r in rows if r["dataset"] == key and r not in mine]
+    if missing:
+        print(f"{FIGURE[key]}: no checkpoint here for {', '.join(missing)}; drawn without them")
     if not mine:
         return None
     meshes, labels = [], []

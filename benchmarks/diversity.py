@@ -94,13 +94,13 @@ def template_control(model, dataset, sweeps: int = 16, steps: int = 7, seed: int
     return out
 
 
-def row(name: str, path: str, dataset, samples: int, control: bool) -> dict:
+def row(name: str, path: str, dataset, samples: int, control: bool, fcn=None) -> dict:
     from rank3dgan.evaluation.sample_distribution import distribution_report
 
     model = load_system(path)
     t = time.perf_counter()
     out = {"system": name, "checkpoint": path, "step": int(getattr(model, "step", 0))}
-    out["distribution"] = distribution_report(model, dataset, samples=samples)
+    out["distribution"] = distribution_report(model, dataset, samples=samples, fcn=fcn)
     template = out["distribution"]["distance"] == "per-vertex"
     if control and model.attribute_names and template:
         out["control"] = template_control(model, dataset)
@@ -117,6 +117,7 @@ def table(rows: list[dict]) -> str:
     order they came, and the dataset's real-vs-real ceiling last."""
     head = ["row", "system", "step", "COV", "1-NNA", "MMD mm", "nearest held-out mm"]
     head += ["effect SD", "ends inside", "height leak", "sweep nearest ×", "ends nearest ×"]
+    head += ["mean-FID"]
     out = []
     for data in dict.fromkeys(r["data"] for r in rows):
         mine = [r for r in rows if r["data"] == data]
@@ -129,10 +130,15 @@ def table(rows: list[dict]) -> str:
                      _f(c.get("effect_sd"), "+.2f"), str(c.get("ends_inside", "–")),
                      _f(c.get("height_leakage")), _f(c.get("nearest_ratio_sweep")),
                      _f(c.get("nearest_ratio_ends"))]  # fmt: skip
+            fid = (r["distribution"].get("mean_fid") or {}).get("generated")
+            cells.append(_f(fid, ".4f"))
             out.append("| " + " | ".join(cells) + " |")
         real = mine[0]["distribution"]["real"]
         cells = ["ceiling", "real vs real", "", _f(real["cov"]), _f(real["one_nna"])]
         cells += [_f(real["mmd_mm"], ".1f"), _f(real["nearest_mm"], ".1f")] + [""] * 5
+        floors = [r["distribution"]["mean_fid"]["real"] for r in mine
+                  if r["distribution"].get("mean_fid")]  # fmt: skip
+        cells.append(_f(floors[0], ".4f") if floors else "")
         out += ["| " + " | ".join(cells) + " |", ""]
     return "\n".join(out)
 
@@ -145,6 +151,7 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=300)
     parser.add_argument("--label", default="", help="stored with each row (e.g. the recipe)")
     parser.add_argument("--no-control", action="store_true", help="distribution only")
+    parser.add_argument("--fcn", help="chart FCN of the dataset: adds the samples' mean-FID")
     parser.add_argument("--append", action="store_true", help="append to diversity.jsonl")
     args = parser.parse_args()
     if args.table:
@@ -154,10 +161,15 @@ def main() -> None:
     from rank3dgan.data import load_dataset
 
     dataset = load_dataset(args.data)
+    fcn = None
+    if args.fcn:
+        from rank3dgan.evaluation.fcn import load_fcn
+
+        fcn = load_fcn(args.fcn)
     for item in args.system:
         name, _, path = item.partition("=")
         result = {"label": args.label, "data": args.data,
-                  **row(name, path, dataset, args.samples, not args.no_control)}  # fmt: skip
+                  **row(name, path, dataset, args.samples, not args.no_control, fcn)}  # fmt: skip
         print(json.dumps(result))
         if args.append:
             with open(RESULTS / "diversity.jsonl", "a") as f:

@@ -105,6 +105,10 @@ _FACE_CPU = dict(
     chart_size=64,
     generator_widths=(128, 64, 32, 16, 8),
     critic_widths=(8, 16, 32, 64, 128),
+    # The face's one-chart critic is cheap, and trained every 4th step its rank head reached
+    # only 0.68 held-out accuracy in 1,200 steps (width leakage 0.24); every step: 1.00, width
+    # leakage 0.14 (benchmarks/results/diversity.md, face rows).
+    chart_critic_every=1,
 )
 
 TRAIN_PRESETS: dict[str, TrainConfig] = {

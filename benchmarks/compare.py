@@ -41,8 +41,8 @@ FIGURE_SEED = 0
 """Each system's figure row uses its own z drawn with this seed (a typical sample: z = 0, the
 mode, is atypical for a generator trained on N(0, I) draws and leaves the voxel GAN empty)."""
 CARD_MINUTES = {  # models/README.md, "time" rows (one shared CPU thread)
-    "body-weight-cpu.pt": 39.3,
-    "face-happy-cpu.pt": 25.0,
+    "body-weight-cpu.pt": 41.2,
+    "face-happy-cpu.pt": 27.0,
     "arms-raised-cpu.pt": 45.4,
 }
 
@@ -140,6 +140,11 @@ def real_slopes(key: str, count: int = 200) -> dict[str, float]:
     from rank3dgan.evaluation.shapes import calibrate_neck_ratio, shape_measures
 
     spec = DATASETS[key]
+    if not Path(spec["data"]).is_dir():
+        print(
+            f"real slopes of {key}: no {spec['data']} here (prepare it as compare_commands.md says)"
+        )
+        return {}
     ds = load_dataset(spec["data"])
     target = MEASURE_OF.get(spec["attribute"])
     if target is None:
@@ -273,6 +278,10 @@ template-topology systems only; its real-vs-real row is the floor). Train minute
 thread on the shared 2-core machine (Rank3DGAN: its model card). The figure rows use each
 system's own z drawn with seed 0: a typical sample, not the same z (the systems' codes differ).
 Voxel on anny-arms has no effect: its bodies are fragments in which no hands can be found.
+The voxel and AtlasNet rows are round two's (their checkpoints are not in this checkout, so
+they have no distribution columns and are left out of the figures); real anny bodies
+voxelised on the voxel baseline's 32³ grid are one piece in 100 of 100 cases
+(`benchmarks/voxel_pieces.py`), so the fragments are the GAN's, not the grid's.
 """
 
 
@@ -284,6 +293,8 @@ def main() -> None:
     parser.add_argument("--fcn", help="chart FCN of the dataset (`rank3dgan train-fcn`), for "
                         "mean-FID of template-topology systems")  # fmt: skip
     parser.add_argument("--table", action="store_true", help="write compare.md and the figures")
+    parser.add_argument("--figures", default=",".join(DATASETS),
+                        help="datasets whose figure --table redraws (default: all)")  # fmt: skip
     args = parser.parse_args()
     torch.set_num_threads(1)
     for item in args.system:
@@ -301,7 +312,9 @@ def main() -> None:
         if commands.exists():
             text += "\n" + commands.read_text()
         for key in DATASETS:
-            path = figure(key, rows)
+            redraw = key in args.figures.split(",")
+            path = figure(key, rows) if redraw else RESULTS / FIGURE[key]
+            path = path if path is not None and path.exists() else None
             if path is not None:
                 text += f"\n![{DATASETS[key]['title']}]({path.name})\n"
         (RESULTS / "compare.md").write_text(text)

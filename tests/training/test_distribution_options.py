@@ -80,10 +80,11 @@ def test_dry_run_shows_the_options(lite, tmp_path, capsys):
     "fields, message",
     [
         (dict(generator_output="charts", coefficient_critic_weight=1.0), "basis coefficients"),
-        (dict(generator_output="charts", least_change_weight=0.1), "basis coefficients"),
+        (dict(generator_output="charts", least_change_weight=0.1), "least_change_weight=0"),
         (dict(generator_output="basis:8", least_change_weight=0.1), "pairs_share_z"),
         (dict(generator_output="basis:8", coefficient_rank_weight=0.1), "coefficient critic"),
         (dict(generator_output="basis:8", chart_critic_every=0), "chart_critic_every"),
+        (dict(generator_output="basis:8", chart_critic_every=2), "without a critic"),
         (dict(generator_output="basis:8", coefficient_critic_weight=-1.0), ">= 0"),
     ],
 )
@@ -166,4 +167,5 @@ def test_latent_skip_starts_g_as_the_gaussian_on_the_coefficients(lite, tmp_path
     assert float(spread[True].min()) > 0.8 and float(spread[True].max()) < 1.25
     assert float(spread[False].mean()) < 0.5
     with pytest.raises(TrainingError, match="latent_skip"):
-        TrainConfig(generator_output="charts", latent_skip=True)
+        TrainConfig(generator_output="charts", latent_skip=True, chart_critic_every=2,
+                    coefficient_critic_weight=1.0)  # fmt: skip

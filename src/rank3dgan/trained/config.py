@@ -198,17 +198,20 @@ class TrainConfig:
             value = getattr(self, name)
             if value is not None and value < 0:
                 raise TrainingError(f"{name} must be >= 0, got {value}")
-        if self.latent_skip and self.basis_size is None:
-            raise TrainingError(
-                "latent_skip adds z to basis coefficients; set generator_output=basis:64 or "
-                "latent_skip=false"
-            )
-        uses_coefficients = self.coefficient_critic_weight > 0 or self.least_change_weight > 0
-        if uses_coefficients and self.basis_size is None:
-            raise TrainingError(
-                "coefficient_critic_weight and least_change_weight act on basis coefficients; "
-                "set generator_output=basis:64 or set them to 0"
-            )
+        if self.basis_size is None:
+            on = {"latent_skip": self.latent_skip,
+                  "coefficient_critic_weight": self.coefficient_critic_weight > 0,
+                  "coefficient_rank_weight": self.coefficient_rank_weight > 0,
+                  "least_change_weight": self.least_change_weight > 0,
+                  "chart_critic_every": self.chart_critic_every > 1}  # fmt: skip
+            flags = {"latent_skip": "false", "chart_critic_every": "1"}
+            if any(on.values()):
+                fix = " ".join(f"--set {k}={flags.get(k, '0')}" for k, v in on.items() if v)
+                raise TrainingError(
+                    "generator_output=charts has no basis coefficients for "
+                    f"{', '.join(k for k, v in on.items() if v)}; add {fix} (the preset "
+                    "cpu-body-charts has them off), or use generator_output=basis:64"
+                )
         if self.least_change_weight > 0 and not self.pairs_share_z:
             raise TrainingError("least_change_weight needs pairs_share_z=true")
         if self.coefficient_rank_weight > 0 and self.coefficient_critic_weight <= 0:
@@ -220,6 +223,11 @@ class TrainConfig:
             raise TrainingError(
                 "coefficient_critic_input must be 'whitened' or 'metric', got "
                 f"{self.coefficient_critic_input!r}"
+            )
+        if self.chart_critic_every > 1 and self.coefficient_critic_weight <= 0:
+            raise TrainingError(
+                "chart_critic_every > 1 leaves G without a critic on the other steps; set "
+                "coefficient_critic_weight > 0 or chart_critic_every=1"
             )
         for name in ("coefficient_critic_steps", "chart_critic_every"):
             if getattr(self, name) < 1:

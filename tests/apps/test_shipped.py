@@ -88,7 +88,17 @@ def test_shipped_slider_meets_its_model_card_on_independent_measures(name, tmp_p
         assert report["nearest_real"]["ratio"] <= card["targets"]["random_ratio"]
 
 
-@pytest.mark.parametrize("name", [n for n, _ in SHIPPED])
+def _distribution_met() -> list[str]:
+    """Shipped models whose card reports a COV or 1-NNA target as met (the others have no
+    distribution target to hold; arms-raised-cpu is round two's)."""
+    import json
+
+    cards = json.loads(CARDS.read_text()) if CARDS.is_file() else {}
+    return [n for n, _ in SHIPPED if any(cards.get(n, {}).get("targets_met", {}).get(k)
+                                         for k in ("cov", "one_nna"))]  # fmt: skip
+
+
+@pytest.mark.parametrize("name", _distribution_met())
 def test_shipped_random_samples_cover_the_data_as_the_card_says(name, tmp_path):
     """COV and 1-NNA of 60 random samples against 60 fresh held-out meshes, per-vertex,
     through ``distribution_report`` (what benchmarks/diversity.py and compare.py use): each
@@ -102,9 +112,7 @@ def test_shipped_random_samples_cover_the_data_as_the_card_says(name, tmp_path):
 
     path = _shipped(name)
     card = json.loads(CARDS.read_text())[name]
-    met = card.get("targets_met", {})
-    if not (met.get("cov") or met.get("one_nna")):
-        pytest.skip(f"{name}'s card reports no distribution target as met")
+    met = card["targets_met"]
     data = prepare_dataset(
         card["source"], tmp_path / "data", n_meshes=300, n_pairs=60, holdout=0.2, seed=12,
         attributes=tuple(card["attributes"]), source_options=card.get("source_options"),

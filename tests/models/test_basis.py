@@ -69,6 +69,10 @@ def test_basis_generator_charts_are_the_normalised_charts_of_its_mesh(
     torch.testing.assert_close(out.charts, expected, atol=1e-4, rtol=1e-4)
     # The coefficients it reports are the mesh's own.
     torch.testing.assert_close(basis.meshes(out.coefficients), out.verts, atol=1e-5, rtol=0)
+    assert torch.equal(G.coefficients(torch.randn(3, 4, generator=torch.Generator().manual_seed(1)),
+                                      torch.zeros(3, 1)),
+                       G(torch.randn(3, 4, generator=torch.Generator().manual_seed(1)),
+                         torch.zeros(3, 1)).coefficients)  # fmt: skip
     # Gradients reach the MLP through the charts.
     out.charts.sum().backward()
     assert all(p.grad is not None for p in G.parameters())

@@ -147,6 +147,16 @@ class BasisGenerator(nn.Module):
     def set_epoch(self, epoch: int) -> None:
         """No epoch-dependent layers (kept for the training loop's interface)."""
 
+    def coefficients(self, z: Tensor, r: Tensor | None = None) -> Tensor:
+        """G's whitened coefficients (B, K) alone, without the charts (what the coefficient
+        critic reads; ``forward(z, r).coefficients`` is the same tensor)."""
+        r = checked_inputs(self.config, z, r)
+        c = self.mlp(torch.cat((z, r), dim=1))  # (B, K)
+        if self.config.latent_skip:  # G starts as N(0, I) on the leading whitened coefficients
+            m = min(z.shape[1], c.shape[1])
+            c = torch.cat((c[:, :m] + z[:, :m], c[:, m:]), dim=1)
+        return c
+
     def forward(self, z: Tensor, r: Tensor | None = None):
         """Generate.
 
@@ -158,11 +168,7 @@ class BasisGenerator(nn.Module):
             GeneratorOutput with charts (B, K_c, 3, n, n), log_scale None, verts (B, V, 3)
             and coefficients (B, K).
         """
-        r = checked_inputs(self.config, z, r)
-        c = self.mlp(torch.cat((z, r), dim=1))  # (B, K) whitened coefficients
-        if self.config.latent_skip:  # G starts as N(0, I) on the leading whitened coefficients
-            m = min(z.shape[1], c.shape[1])
-            c = torch.cat((c[:, :m] + z[:, :m], c[:, m:]), dim=1)
+        c = self.coefficients(z, r)  # (B, K) whitened coefficients
         charts = (c @ self.chart_basis).reshape(-1, *self.chart_mean.shape) + self.chart_mean
         verts = self.mesh_mean + torch.einsum("bk,kvc->bvc", c, self.mesh_basis)
         return GeneratorOutput(charts, None, verts, c)

@@ -120,7 +120,7 @@ def coefficient_critic_step(
     real = ctx.real_coefficients[ctx.data.sample_meshes(b, gen).to(dev)]  # (b, K)
     z, r = ctx.draw(b, gen)
     with torch.no_grad():
-        fake = G(z, r).coefficients
+        fake = G.coefficients(z, r)  # no charts: the coefficient critic does not read them
     loss_wgan = wgan_critic_loss(Dc(real).score, Dc(fake).score)
     alpha = torch.rand(b, generator=gen).to(dev)
     loss_gp = gradient_penalty(lambda x: Dc(x).score, real, fake, cfg.gp_weight, alpha)

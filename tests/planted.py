@@ -1,10 +1,17 @@
-"""A planted linear shape space with known attribute gradients, shared by the baseline tests."""
+"""Planted answers shared by tests: a linear shape space with known attribute gradients (the
+baseline tests) and a trained model whose generator is replaced by a known function of
+(z, r) (the planted sliders of the evaluation tests)."""
 
 from __future__ import annotations
 
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
+from torch import nn
+
+from rank3dgan.geometry.torch_ops import sample_charts
+from rank3dgan.models import GeneratorOutput
 
 
 def planted_dataset(n=400, dims=8, verts=30, pairs=2000, attributes=1, seed=0):
@@ -35,3 +42,22 @@ def planted_dataset(n=400, dims=8, verts=30, pairs=2000, attributes=1, seed=0):
     )
     gradients = u @ basis.T  # (A, 3V): d attr / d x
     return data, gradients
+
+
+class Planted(nn.Module):
+    """G(z, r) = mesh(z, r) for a given function, with the charts the critic would see."""
+
+    def __init__(self, model, mesh_fn):
+        super().__init__()
+        self.config = SimpleNamespace(output="basis", latent_dim=model.latent_dim)
+        self.model, self.mesh_fn = model, mesh_fn
+
+    def forward(self, z, r):
+        verts = self.mesh_fn(z, r)  # (B, V, 3)
+        raw = sample_charts(self.model.sampling, verts, self.model.chart_size)
+        return GeneratorOutput(self.model.normalizer.normalize(raw)[0], None, verts)
+
+
+def planted_model(model, mesh_fn):
+    """``model`` (a TrainedModel) with G(z, r) = mesh_fn(z, r) and no calibration."""
+    return dataclasses.replace(model, generator=Planted(model, mesh_fn), calibration=None)

@@ -4,18 +4,14 @@ must pass it with leakage near 0; and the effect / leakage arithmetic on known a
 
 from __future__ import annotations
 
-import dataclasses
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 import torch
-from torch import nn
 
 from rank3dgan.evaluation import EvalConfig, evaluate
 from rank3dgan.evaluation.measures import mesh_measures, slider_effect
-from rank3dgan.geometry.torch_ops import sample_charts
-from rank3dgan.models import GeneratorOutput
+from planted import planted_model
 
 CFG = EvalConfig(n_samples=16, sweep_latents=8, sweep_steps=3, kid_subsets=2,
                  max_train_reference=200, fcn_steps=1)  # fmt: skip
@@ -42,20 +38,6 @@ def host_model(planted_data, tmp_path_factory):
     return load_checkpoint(train("cpu-body", planted_data, run, 2, overrides=overrides))
 
 
-class Planted(nn.Module):
-    """G(z, r) = mesh(z, r) for a given function, with the charts the critic would see."""
-
-    def __init__(self, model, mesh_fn):
-        super().__init__()
-        self.config = SimpleNamespace(output="basis", latent_dim=model.latent_dim)
-        self.model, self.mesh_fn = model, mesh_fn
-
-    def forward(self, z, r):
-        verts = self.mesh_fn(z, r)  # (B, V, 3)
-        raw = sample_charts(self.model.sampling, verts, self.model.chart_size)
-        return GeneratorOutput(self.model.normalizer.normalize(raw)[0], None, verts)
-
-
 def _train_verts(data):
     from rank3dgan.data import load_dataset
 
@@ -70,10 +52,6 @@ def _base(z, verts):
     return verts[idx]
 
 
-def _with(model, mesh_fn):
-    return dataclasses.replace(model, generator=Planted(model, mesh_fn), calibration=None)
-
-
 def test_a_size_only_slider_fails_the_leakage_target(host_model, planted_data):
     _, verts, _ = _train_verts(planted_data)
 
@@ -82,7 +60,7 @@ def test_a_size_only_slider_fails_the_leakage_target(host_model, planted_data):
         centre = base.mean(1, keepdim=True)
         return centre + (base - centre) * (1 + 0.1 * r[:, :1, None])
 
-    report = evaluate(_with(host_model, scaled), planted_data, config=CFG)
+    report = evaluate(planted_model(host_model, scaled), planted_data, config=CFG)
     control = report["control"]["weight"]
     assert control["effect_measure"] == "volume" and control["effect_sd"] > 0.5
     # Height moves as much as volume does, in real SDs: leakage far above 0.1.
@@ -101,7 +79,7 @@ def test_a_slider_along_the_weight_direction_passes_with_no_leakage(host_model, 
     def heavier(z, r):
         return _base(z, verts) + 0.4 * r[:, :1, None] * weight_dir.reshape(1, -1, 3)
 
-    report = evaluate(_with(host_model, heavier), planted_data, config=CFG)
+    report = evaluate(planted_model(host_model, heavier), planted_data, config=CFG)
     control = report["control"]["weight"]
     assert control["effect_sd"] > 1.0
     assert control["leakage"]["height"]["leakage"] < 0.05

@@ -45,7 +45,8 @@ def mesh_measures(
             part's vertices about their centroid).
         part_names: names of the labels.
         landmarks: landmark name -> vertex id; with hand tips, shoulders, wrists and the neck,
-            adds "arm_angle" (the raised-arms attribute) and "arm_length" (shoulder-wrist).
+            adds "arm_angle" (the raised-arms attribute) and "arm_length" (the landmark path
+            shoulder -> elbow -> wrist, averaged over both arms).
 
     Returns:
         name -> (N,) values: height, width, depth, size (RMS radius of all vertices), and the
@@ -79,10 +80,21 @@ def mesh_measures(
         tips = (lm["hand_tip.L"], lm["hand_tip.R"])
         out["arm_angle"] = raised_arms_angle(v, tips, lm["neck_back"])
     if all(k in lm for k in ("shoulder.L", "shoulder.R", "wrist.L", "wrist.R")):
-        left = np.linalg.norm(v[:, lm["shoulder.L"]] - v[:, lm["wrist.L"]], axis=-1)
-        right = np.linalg.norm(v[:, lm["shoulder.R"]] - v[:, lm["wrist.R"]], axis=-1)
-        out["arm_length"] = (left + right) / 2
+        out["arm_length"] = np.mean([_arm_path(v, lm, side) for side in "LR"], axis=0)
     return out
+
+
+def _arm_path(v: np.ndarray, lm: dict[str, int], side: str) -> np.ndarray:
+    """(N,) length of the landmark path shoulder -> elbow -> wrist of one arm (metres); the
+    straight shoulder-wrist distance when the structure has no elbow.
+
+    A rigid rotation of the arm about the shoulder keeps the path; a linear blend of two poses
+    shortens it (the elbow and wrist move along chords), which is what the arms issue measures.
+    """
+    stops = [f"shoulder.{side}", f"elbow.{side}", f"wrist.{side}"]
+    stops = [s for s in stops if s in lm]
+    pts = v[:, [lm[s] for s in stops]]  # (N, 2 or 3, 3)
+    return np.linalg.norm(np.diff(pts, axis=1), axis=-1).sum(axis=1)
 
 
 def _rms_radius(v: np.ndarray) -> np.ndarray:

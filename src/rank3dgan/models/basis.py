@@ -16,6 +16,7 @@ import torch
 from torch import Tensor, nn
 
 from rank3dgan.geometry.torch_ops import sample_charts
+from rank3dgan.models.autoencoder import CoefficientAutoencoder
 from rank3dgan.models.config import GeneratorConfig
 from rank3dgan.models.generator import GeneratorOutput, checked_inputs
 
@@ -108,25 +109,51 @@ class BasisGenerator(nn.Module):
     ``basis.meshes(c)`` and the charts are ``normalize(W mesh)``, precomputed as one affine map
     (chart_mean + c @ chart_basis), so a step costs a (B, K) x (K, K_c 3 n^2) product.
 
+    With ``config.code_size`` = D > 0 (``generator_output=decoder:D``), the MLP emits a
+    standardised D-dimensional code instead, and a frozen decoder trained on the real meshes
+    (:mod:`rank3dgan.models.autoencoder`) maps it to the K coefficients; the decoder's weights
+    are part of G's state dict.
+
     Args:
         config: ``output == "basis"``; ``basis_size`` must equal the basis's K.
         basis: the training set's basis.
         sampling: W, sparse (K_c n^2, V).
         normalize: the chart normalisation, raw charts (B, K_c, 3, n, n) -> normalised ones;
             must be affine ("dataset" or "residual").
+        autoencoder: the trained coefficient autoencoder when ``code_size`` > 0 (None: an
+            untrained one of the configured shape, for loading a checkpoint's state dict).
     """
 
-    def __init__(self, config: GeneratorConfig, basis: LinearBasis, sampling: Tensor, normalize):
+    def __init__(
+        self,
+        config: GeneratorConfig,
+        basis: LinearBasis,
+        sampling: Tensor,
+        normalize,
+        autoencoder: CoefficientAutoencoder | None = None,
+    ):
         super().__init__()
         if basis.size != config.basis_size:
             raise ValueError(f"basis has {basis.size} directions, config {config.basis_size}")
         self.config = config
+        self.decoder: CoefficientAutoencoder | None = None
+        if config.code_size:
+            if autoencoder is None:
+                autoencoder = CoefficientAutoencoder(
+                    basis.size, config.code_size, config.decoder_widths
+                )
+            if (autoencoder.basis_size, autoencoder.code_size) != (basis.size, config.code_size):
+                raise ValueError(
+                    f"autoencoder maps {autoencoder.basis_size} coefficients to "
+                    f"{autoencoder.code_size}, config {basis.size} to {config.code_size}"
+                )
+            self.decoder = autoencoder.eval().requires_grad_(False)
         layers: list[nn.Module] = []
         width = config.latent_dim + config.num_attributes
         for w in config.mlp_widths:
             layers += [nn.Linear(width, w), nn.ReLU()]
             width = w
-        layers.append(nn.Linear(width, basis.size))
+        layers.append(nn.Linear(width, config.code_size or basis.size))
         self.mlp = nn.Sequential(*layers)
         n = config.chart_size
         with torch.no_grad():
@@ -151,11 +178,18 @@ class BasisGenerator(nn.Module):
         """G's whitened coefficients (B, K) alone, without the charts (what the coefficient
         critic reads; ``forward(z, r).coefficients`` is the same tensor)."""
         r = checked_inputs(self.config, z, r)
-        c = self.mlp(torch.cat((z, r), dim=1))  # (B, K)
-        if self.config.latent_skip:  # G starts as N(0, I) on the leading whitened coefficients
+        c = self.mlp(torch.cat((z, r), dim=1))  # (B, K), or (B, D) codes with a decoder
+        if self.config.latent_skip:  # G starts as N(0, I) on the leading coefficients / codes
             m = min(z.shape[1], c.shape[1])
             c = torch.cat((c[:, :m] + z[:, :m], c[:, m:]), dim=1)
-        return c
+        return c if self.decoder is None else self.decoder.decode(c)
+
+    def train(self, mode: bool = True):
+        """Train or eval mode; the frozen decoder stays in eval mode."""
+        super().train(mode)
+        if self.decoder is not None:
+            self.decoder.eval()
+        return self
 
     def forward(self, z: Tensor, r: Tensor | None = None):
         """Generate.

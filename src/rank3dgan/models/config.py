@@ -52,7 +52,14 @@ class GeneratorConfig:
     latent_skip: bool = False
     """Basis output: add z's first m = min(latent_dim, basis_size) entries to the MLP's first
     m coefficients, so G starts as the Gaussian on the leading whitened coefficients (the
-    data's own mean and covariance there) and the GAN learns the rest."""
+    data's own mean and covariance there) and the GAN learns the rest (with a decoder: on
+    its standardised codes)."""
+    code_size: int = 0
+    """Basis output: D > 0 makes the MLP emit a D-dimensional code that a frozen decoder,
+    trained on the real meshes first, maps to the basis coefficients (0: G emits the
+    coefficients; see :mod:`rank3dgan.models.autoencoder`)."""
+    decoder_widths: tuple[int, ...] = (256, 256)
+    """Hidden widths of the decoder's (and its encoder's) MLP (``code_size`` > 0)."""
 
     def __post_init__(self) -> None:
         _check_sizes(self.chart_size, self.widths, "generator")
@@ -60,6 +67,13 @@ class GeneratorConfig:
             raise ValueError(f"output must be 'charts' or 'basis', got {self.output!r}")
         if self.output == "basis" and self.basis_size < 1:
             raise ValueError(f"basis_size must be >= 1, got {self.basis_size}")
+        if self.code_size and (
+            self.output != "basis" or not 1 <= self.code_size <= self.basis_size
+        ):
+            raise ValueError(
+                f"code_size needs basis output and must be in [1, basis_size {self.basis_size}], "
+                f"got {self.code_size} with output {self.output!r}"
+            )
         if self.latent_skip and self.output != "basis":
             raise ValueError(f"latent_skip needs basis output, got output {self.output!r}")
         if self.chart_kind not in ("sphere", "disk"):

@@ -43,10 +43,20 @@ class TrainConfig:
     latent_dim: int = 128
     """Dimension of z ~ N(0, I)."""
     generator_output: str = "charts"
-    """What G makes: "charts" (the reference's convolutional generator) or "basis:K" (an MLP
+    """What G makes: "charts" (the reference's convolutional generator), "basis:K" (an MLP
     emits K coefficients of a PCA basis of the training meshes, stored in the checkpoint;
     charts = normalise(W (mean + B c)), so the critic, the FCN and mean-FID still see charts,
-    and the mesh comes out exactly, without the lift)."""
+    and the mesh comes out exactly, without the lift) or "decoder:D" (the MLP emits a D-number
+    code; a decoder trained on the real meshes' coefficients before the GAN, then frozen, maps
+    it onto the curved sheet the data lie on, in a basis of ``decoder_basis_size``
+    directions: :mod:`rank3dgan.models.autoencoder`)."""
+    decoder_basis_size: int = 64
+    """K, basis directions under generator_output decoder:D."""
+    decoder_widths: tuple[int, ...] = (256, 256)
+    """Hidden widths of the decoder and its encoder (generator_output decoder:D)."""
+    decoder_steps: int = 3000
+    """Adam steps that train the autoencoder before the GAN (generator_output decoder:D;
+    about 20 s on one thread for the lite body)."""
     mlp_widths: tuple[int, ...] = (256, 256)
     """Hidden widths of the basis generator's MLP (generator_output basis:K)."""
     latent_skip: bool = False
@@ -212,6 +222,13 @@ class TrainConfig:
                     f"{', '.join(k for k, v in on.items() if v)}; add {fix} (the preset "
                     "cpu-body-charts has them off), or use generator_output=basis:64"
                 )
+        if self.code_size and not 1 <= self.code_size <= self.decoder_basis_size:
+            raise TrainingError(
+                f"generator_output decoder:{self.code_size} needs a code of at most "
+                f"decoder_basis_size = {self.decoder_basis_size} numbers"
+            )
+        if self.decoder_steps < 0:
+            raise TrainingError(f"decoder_steps must be >= 0, got {self.decoder_steps}")
         if self.least_change_weight > 0 and not self.pairs_share_z:
             raise TrainingError("least_change_weight needs pairs_share_z=true")
         if self.coefficient_rank_weight > 0 and self.coefficient_critic_weight <= 0:
@@ -241,20 +258,27 @@ class TrainConfig:
 
     @property
     def basis_size(self) -> int | None:
-        """K of ``generator_output == "basis:K"``; None for the chart generator.
+        """K of ``generator_output == "basis:K"`` (``decoder_basis_size`` under "decoder:D");
+        None for the chart generator.
 
         Raises:
-            TrainingError: a generator_output that is neither "charts" nor "basis:K".
+            TrainingError: a generator_output that is not "charts", "basis:K" or "decoder:D".
         """
         kind, _, size = self.generator_output.partition(":")
         if kind == "charts" and not size:
             return None
-        if kind == "basis" and size.isdigit() and int(size) >= 1:
-            return int(size)
+        if kind in ("basis", "decoder") and size.isdigit() and int(size) >= 1:
+            return int(size) if kind == "basis" else self.decoder_basis_size
         raise TrainingError(
-            f"generator_output must be 'charts' or 'basis:K' with K >= 1 (e.g. basis:64), got "
-            f"{self.generator_output!r}"
+            "generator_output must be 'charts', 'basis:K' or 'decoder:D' with K, D >= 1 (e.g. "
+            f"basis:64, decoder:8), got {self.generator_output!r}"
         )
+
+    @property
+    def code_size(self) -> int:
+        """D of ``generator_output == "decoder:D"``; 0 otherwise."""
+        kind, _, size = self.generator_output.partition(":")
+        return int(size) if kind == "decoder" and self.basis_size else 0
 
     @property
     def ranked(self) -> bool:
@@ -289,6 +313,8 @@ class TrainConfig:
                 basis_size=self.basis_size or 64,
                 mlp_widths=tuple(self.mlp_widths),
                 latent_skip=self.latent_skip,
+                code_size=self.code_size,
+                decoder_widths=tuple(self.decoder_widths),
             )
         except (ValueError, TypeError) as exc:
             raise TrainingError(f"model configuration: {exc}") from None

@@ -19,6 +19,7 @@ from rank3dgan.charts.normalize import ChartNormalizer
 from rank3dgan.charts.structure import ChartStructure
 from rank3dgan.geometry.torch_ops import lift_charts, sample_charts, to_torch_sparse
 from rank3dgan.models import Critic, Encoder, Generator, LandmarkStructure
+from rank3dgan.models.autoencoder import CoefficientAutoencoder
 from rank3dgan.models.basis import BasisGenerator, LinearBasis
 from rank3dgan.models.config import ModelConfig
 from rank3dgan.models.latents import draw_latents
@@ -39,12 +40,15 @@ def build_networks(
     device: torch.device | str,
     basis: LinearBasis | None = None,
     sampling: Tensor | None = None,
+    autoencoder: CoefficientAutoencoder | None = None,
 ) -> tuple[Generator | BasisGenerator, Critic, Encoder]:
     """G, D and E of a run, on ``device`` (G's landmark layer gets the chart structure).
 
     Args:
         basis: the training set's basis, needed when G's output is "basis".
         sampling: W, sparse (K n^2, V), needed when G's output is "basis".
+        autoencoder: the trained decoder of a basis G with a code (None: an untrained one,
+            whose weights a checkpoint's state dict then replaces).
     """
     g_cfg = model_config.generator
     critic = Critic(model_config.critic).to(device)
@@ -53,7 +57,9 @@ def build_networks(
         if basis is None or sampling is None:
             raise TrainingError("a basis generator needs the training set's basis and W")
         norm = normalizer.to(sampling.device)
-        generator = BasisGenerator(g_cfg, basis, sampling, lambda c: norm.normalize(c)[0])
+        generator = BasisGenerator(
+            g_cfg, basis, sampling, lambda c: norm.normalize(c)[0], autoencoder
+        )
         return generator.to(device), critic, encoder
     landmarks = None
     if g_cfg.landmark_start_epoch is not None:

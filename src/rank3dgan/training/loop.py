@@ -47,6 +47,7 @@ from rank3dgan.training import distributed
 from rank3dgan.training.calibration import fit_calibration
 from rank3dgan.training.config import get_preset
 from rank3dgan.training.data import ChartData
+from rank3dgan.training.decoder import train_decoder
 from rank3dgan.training.monitor import RunLog, render_sweep, sweep_metrics
 from rank3dgan.training.resume import (  # noqa: F401  (check_resumable: old import path)
     RESUMABLE,
@@ -113,10 +114,17 @@ def resolve(
         # A basis cannot have more directions than the training meshes span.
         size = max(1, train_meshes - 1)
         notes.append(
-            f"generator_output basis:{config.basis_size} needs more than {train_meshes} "
-            f"training meshes; using basis:{size}"
+            f"a basis of {config.basis_size} directions needs more than {train_meshes} "
+            f"training meshes; using {size}"
         )
-        config = dataclasses.replace(config, generator_output=f"basis:{size}")
+        if config.code_size:
+            config = dataclasses.replace(
+                config,
+                decoder_basis_size=size,
+                generator_output=f"decoder:{min(config.code_size, size)}",
+            )
+        else:
+            config = dataclasses.replace(config, generator_output=f"basis:{size}")
         resolved["config"] = config_to_dict(config)
     model = config.model(structure.n_charts, n, structure.kind, len(attributes))
     steps_per_epoch = max(1, train_meshes // config.batch_size)
@@ -229,6 +237,9 @@ def train(
                 basis = LinearBasis.fit(data.verts[data.train_meshes], config.basis_size)
             except ValueError as exc:
                 raise TrainingError(f"{dataset.path}: {exc}") from None
+    autoencoder, decoder_fit = None, state.get("decoder_fit") if state is not None else None
+    if config.code_size and state is None:  # on resume G's state dict holds the decoder
+        autoencoder, decoder_fit = train_decoder(config, basis, data, dev, proc.main)
     calibration = calibration_record = None
     if state is not None and state.get("calibration") is not None:
         calibration = SliderCalibration.from_state(state["calibration"])
@@ -237,7 +248,9 @@ def train(
     # -- 3. models, optimizers, RNG -----------------------------------------------------------
     torch.manual_seed(config.seed)  # same initial weights in every process
     model_cfg = model_config_from_dict(resolved["model_config"])
-    G, D, E = build_networks(model_cfg, dataset.structure, normalizer, dev, basis, data.sampling)
+    G, D, E = build_networks(
+        model_cfg, dataset.structure, normalizer, dev, basis, data.sampling, autoencoder
+    )
     G_ema = copy.deepcopy(G).eval().requires_grad_(False)
     opt_g = torch.optim.Adam(G.parameters(), lr=config.lr_generator, betas=config.betas)
     opt_d = torch.optim.Adam(D.parameters(), lr=config.lr_critic, betas=config.betas)
@@ -320,6 +333,7 @@ def train(
                 "attribute_names": list(attributes),
                 "normalizer": normalizer.state(),
                 "basis": basis.state() if basis is not None else None,
+                "decoder_fit": decoder_fit,
                 "calibration": calibration.state() if calibration is not None else None,
                 "calibration_record": calibration_record,
             },

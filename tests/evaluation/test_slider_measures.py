@@ -4,13 +4,13 @@ must pass it with leakage near 0; and the effect / leakage arithmetic on known a
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 import torch
 
 from rank3dgan.evaluation import EvalConfig, evaluate
 from rank3dgan.evaluation.measures import mesh_measures, slider_effect
+
 from planted import planted_model
 
 CFG = EvalConfig(n_samples=16, sweep_latents=8, sweep_steps=3, kid_subsets=2,

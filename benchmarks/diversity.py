@@ -51,7 +51,8 @@ def template_control(model, dataset, sweeps: int = 16, steps: int = 7, seed: int
     faces = np.asarray(dataset.faces)
     closed = dataset.structure.kind == "sphere"
     up = 2
-    real_m = mesh_measures(real, faces, closed, up)
+    lm = dict(zip(dataset.structure.landmark_names, dataset.structure.landmarks, strict=True))
+    real_m = mesh_measures(real, faces, closed, up, landmarks=lm)
     names = list(dataset.attribute_names)
     truth = np.asarray(dataset.attributes)[train]  # (T, A)
     ridge = RidgeEstimator.fit(real, truth, tuple(names))
@@ -66,7 +67,7 @@ def template_control(model, dataset, sweeps: int = 16, steps: int = 7, seed: int
         r[:, q] = r_values.repeat(sweeps)
         meshes = system.mesh_list(z.repeat_interleave(steps, 0), r.to(z.device))
         v = np.stack([m[0] for m in meshes]).astype(np.float32)  # (M * S, V, 3)
-        gen = mesh_measures(v, faces, closed, up)
+        gen = mesh_measures(v, faces, closed, up, landmarks=lm)
         pred = ridge.predict(v)
         for p, b in enumerate(names):
             gen[f"ridge {b}"] = pred[:, p]
@@ -87,6 +88,7 @@ def template_control(model, dataset, sweeps: int = 16, steps: int = 7, seed: int
             "ends": effect["ends"],
             "height_leakage": effect["leakage"].get("height", {}).get("leakage"),
             "leakage": {k: x["leakage"] for k, x in effect["leakage"].items()},
+            "leakage_detail": effect["leakage"],
             "nearest_ratio_sweep": float(near.mean() / unit),
             "nearest_ratio_ends": float(near[:, [0, -1]].mean() / unit),
             "holdout_nearest_mm": unit,

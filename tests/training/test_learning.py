@@ -109,11 +109,37 @@ def test_calibration_is_stored_and_applied(learned):
     # The calibrated model at user r = -1/+1 is the raw one at G's r = low/high.
     g = torch.stack((cal.low, cal.high))
     torch.testing.assert_close(model.meshes(z, r), raw.meshes(z, g))
-    # Encoding reports r on the user's scale.
+    # The preset's slider is on the real data's quantile scale: encoding reports the mesh's
+    # measured position there (2 quantile - 1 of its scorer score), not E's guess.
+    assert cal.scale == "quantile" and model.on_quantile_scale and not raw.on_quantile_scale
     verts = raw.meshes(z, g)
-    torch.testing.assert_close(
-        model.encode(verts)[1], cal.to_user(raw.encode(verts)[1]), rtol=0, atol=1e-5
-    )
+    torch.testing.assert_close(model.encode(verts)[1], model.scorer.position(verts).float())
+    # Without the calibration, E's own r comes back as it is.
+    assert raw.encode(verts)[1].shape == (2, 1)
+
+
+def test_quantile_calibration_puts_the_median_sample_at_the_asked_quantile():
+    from rank3dgan.trained.scorer import AttributeScorer
+    from rank3dgan.training.calibration import fit_quantile_calibration
+
+    # One vertex; the score is its x coordinate; real scores uniform on [-1.5, 1.5].
+    scorer = AttributeScorer(torch.zeros(1, 3), torch.tensor([[[1.0, 0.0, 0.0]]]),
+                             torch.linspace(-1.5, 1.5, 3001)[None], ("a",))  # fmt: skip
+
+    def meshes(z, r):  # G's score is 3 r: G(+-1) overshoots the real range twice over
+        return torch.cat((3 * r, z[:, :2]), 1)[:, None, :]
+
+    cal, record = fit_quantile_calibration(meshes, scorer, 4, count=3, points=601, knots=21)
+    assert cal.scale == "quantile" and record["attributes"][0]["reached"] == 1.0
+    u = torch.linspace(-1, 1, 41)[:, None]
+    q = ((u + 1) / 2).clamp(0.05, 0.95)
+    torch.testing.assert_close(cal.to_model(u), (-1.5 + 3 * q) / 3, atol=2e-3, rtol=0)
+    torch.testing.assert_close(cal.to_user(cal.to_model(u[5:-5])), u[5:-5], atol=1e-4, rtol=0)
+    # The scorer's quantile and position of meshes, and its level at quantiles.
+    x = torch.tensor([[[-1.5, 0, 0]], [[0.0, 0, 0]], [[0.75, 0, 0]]])
+    torch.testing.assert_close(scorer.quantile(x)[:, 0], torch.tensor([0.0, 0.5, 0.75]))
+    torch.testing.assert_close(scorer.position(x)[:, 0], torch.tensor([-1.0, 0.0, 0.5]))
+    torch.testing.assert_close(scorer.level(torch.tensor([[0.25]])), torch.tensor([[-0.75]]))
 
 
 def test_crossing_of_a_known_curve():

@@ -6,8 +6,14 @@ encoded by E to (z*, r*) and regenerated with another r.
     transfer(CKPT, "heavy.obj", "slim.obj", "out/slim-as-heavy.obj", attribute="weight")
 
 Input meshes must be in the template's vertex correspondence, in metres, in the template frame
-(``rank3dgan.apps.meshio.check_correspondence``). Encoded r is not clipped by E; sweeps and
-transfers clip it to [-1, 1], the range G was trained on, and report the raw value.
+(``rank3dgan.apps.meshio.check_correspondence``).
+
+A model on the real data's quantile scale (a scorer and a quantile calibration; models trained
+or ``rank3dgan calibrate``-d since the editing issue) reads r* as the mesh's position on that
+scale, ``2 quantile - 1``; ``edit --to R`` searches G's r for the mesh at quantile (R + 1) / 2,
+and ``transfer`` for the target whose score is the reference's (:mod:`rank3dgan.trained.editing`);
+both report the measured positions before and after. Older models and the baselines encode r*
+with E (not clipped; sweeps and transfers clip it to [-1, 1] and report the raw value).
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from rank3dgan.apps.meshio import (
     staged_dir,
     write_mesh,
 )
+from rank3dgan.trained.editing import edit_to, transfer_attribute
 
 
 def read_input_mesh(loaded: LoadedModel, path: str | os.PathLike, units: str = "m") -> np.ndarray:
@@ -95,18 +102,25 @@ def edit(
     verts_in = read_input_mesh(loaded, mesh, units)
     z, r_star = encode(loaded, verts_in)
     raw = float(r_star[0, column])
+    info = {"r_encoded": raw}
+    if to is not None:
+        out_verts, info = edit_to(loaded.model, torch.from_numpy(verts_in), column, to, (z, r_star))
     start = float(np.clip(raw, -1.0, 1.0))
-    info = {
-        "attribute": name,
-        "r_encoded": raw,
-        "r_start": start,
-        "r_encoded_all": dict(zip(loaded.attribute_names, r_star[0].tolist(), strict=True)),
-    }
+    info.update(
+        attribute=name,
+        r_start=start,
+        r_encoded_all=dict(zip(loaded.attribute_names, r_star[0].tolist(), strict=True)),
+    )
+    model = loaded.model
+    if to is None and getattr(model, "on_quantile_scale", False):
+        info["position_before"] = float(
+            model.scorer.position(torch.from_numpy(verts_in)[None])[0, column]
+        )
 
     if to is not None:
         r = r_star.clone()
-        r[0, column] = to
-        verts = loaded.meshes(z, r)
+        r[0, column] = info["r_applied"]
+        verts = out_verts[None].cpu().numpy()
         info["r_to"] = to
         if single_file:
             path = write_mesh(verts[0], loaded.model.faces, out, fmt)
@@ -165,7 +179,8 @@ def transfer(
     overwrite: bool = False,
 ) -> GenerateResult:
     """Give the target mesh the reference mesh's value of one attribute: G(z_target, r) with
-    r = the target's encoded r, the attribute replaced by the reference's (clipped to [-1, 1]).
+    r = the target's encoded r, the attribute replaced by the reference's (clipped to [-1, 1]);
+    on the quantile scale, by the r at which the output scores as the reference does.
 
     Args:
         out: the output mesh file (written atomically); its suffix picks the format unless
@@ -185,17 +200,10 @@ def transfer(
     loaded.require_correspondence("transfer")
     column = loaded.default_attribute(attribute)
     name = loaded.attribute_names[column]
-    _, r_ref = encode(loaded, read_input_mesh(loaded, reference, units))
-    z_tgt, r_tgt = encode(loaded, read_input_mesh(loaded, target, units))
-    raw = float(r_ref[0, column])
-    r = r_tgt.clone()
-    r[0, column] = float(np.clip(raw, -1.0, 1.0))
-    verts = loaded.meshes(z_tgt, r)
+    ref_verts = torch.from_numpy(read_input_mesh(loaded, reference, units))
+    tgt_verts = torch.from_numpy(read_input_mesh(loaded, target, units))
+    out_verts, info = transfer_attribute(loaded.model, ref_verts, tgt_verts, column)
+    verts = out_verts[None].cpu().numpy()
     path = write_mesh(verts[0], loaded.model.faces, out, fmt)
-    info = {
-        "attribute": name,
-        "r_reference": raw,
-        "r_target": float(r_tgt[0, column]),
-        "r_applied": float(r[0, column]),
-    }
+    info = {"attribute": name, **info}
     return GenerateResult(out=path, files=[path], verts=verts, info=info)

@@ -62,7 +62,12 @@ def _cmd_edit(args: argparse.Namespace) -> int:
         device=args.device,
     )
     info = result.info
-    print(f"encoded {info['attribute']} r* = {info['r_encoded']:+.3f}; {_wrote(result)}")
+    where = ""
+    if "position_before" in info:
+        where = f"; measured position {info['position_before']:+.3f}"
+        if "position_after" in info:
+            where += f" -> {info['position_after']:+.3f} (asked {info['r_to']:+.3f})"
+    print(f"encoded {info['attribute']} r* = {info['r_encoded']:+.3f}{where}; {_wrote(result)}")
     return 0
 
 
@@ -81,9 +86,15 @@ def _cmd_transfer(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
     )
     info = result.info
+    where = ""
+    if "position_output" in info:
+        where = (
+            f"; measured position reference {info['position_reference']:+.3f}, target"
+            f" {info['position_target']:+.3f}, output {info['position_output']:+.3f}"
+        )
     print(
         f"{info['attribute']}: reference r = {info['r_reference']:+.3f}, target r ="
-        f" {info['r_target']:+.3f}; applied {info['r_applied']:+.3f}; wrote {result.out}"
+        f" {info['r_target']:+.3f}; applied {info['r_applied']:+.3f}{where}; wrote {result.out}"
     )
     return 0
 

@@ -1,4 +1,5 @@
-"""``rank3dgan train`` and ``rank3dgan export-model``: train a model, ship a slim copy."""
+"""``rank3dgan train``, ``rank3dgan export-model`` and ``rank3dgan calibrate``: train a model,
+ship a slim copy, refit its slider on its dataset."""
 
 from __future__ import annotations
 
@@ -33,9 +34,33 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from rank3dgan.training.slider import recalibrate
+
+    record = recalibrate(args.checkpoint, args.data, args.out, args.scale, args.overwrite)
+    reached = [f"{a['reached']:.2f}" for a in record["attributes"] if "reached" in a]
+    note = f"; share of the real quantile range G reaches: {', '.join(reached)}" if reached else ""
+    print(f"wrote {record['out']} ({args.scale} scale{note})")
+    return 0
+
+
 def add_parsers(sub: argparse._SubParsersAction) -> None:
-    """The ``export-model`` and ``train`` subcommands."""
+    """The ``export-model``, ``calibrate`` and ``train`` subcommands."""
     from rank3dgan.training.config import TRAIN_PRESETS, describe_fields
+
+    cal = sub.add_parser(
+        "calibrate",
+        help="refit a checkpoint's attribute scorer and slider calibration on its dataset",
+        description="Fit linear rankers of the dataset's real meshes on its training pairs and"
+        " map the user's r onto the real data's quantiles (r = R puts the median sample at"
+        " quantile (R + 1) / 2), without training anything; writes a new checkpoint.",
+    )
+    cal.add_argument("checkpoint", help="a training or exported checkpoint")
+    cal.add_argument("out", help="the .pt file to write")
+    cal.add_argument("--data", required=True, help="the dataset the model was trained on")
+    cal.add_argument("--scale", default="quantile", choices=("quantile", "score"))
+    cal.add_argument("--overwrite", action="store_true", help="replace an existing out")
+    cal.set_defaults(func=_cmd_calibrate)
 
     export = sub.add_parser(
         "export-model",

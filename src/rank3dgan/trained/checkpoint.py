@@ -67,7 +67,7 @@ SHIPPED_KEYS = (
     "chart_size",
     "attribute_names",
 )
-OPTIONAL_KEYS = ("basis", "calibration", "calibration_record")
+OPTIONAL_KEYS = ("basis", "calibration", "calibration_record", "scorer", "decoder_fit")
 """Keys a shipped model keeps when the checkpoint has them (newer runs)."""
 
 

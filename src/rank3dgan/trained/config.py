@@ -68,6 +68,13 @@ class TrainConfig:
     lies between the real training meshes' 2nd and 98th percentile scores (fitted after the
     GAN phase, stored in the checkpoint, applied by generate, edit, evaluate and the viewer),
     so that the slider spans the data's range and no further."""
+    calibration_scale: str = "quantile"
+    """What the calibrated slider means: "quantile" (r = R puts the median sample at the real
+    training meshes' quantile (R + 1) / 2 of the attribute, as a linear ranker fitted on the
+    training pairs scores it, clipped to the 5th-95th percentiles at R = +-1; encode, edit and
+    transfer then read r* from that scorer: :mod:`rank3dgan.trained.editing`) or "score"
+    (round two: a linear map onto where the critic's median rank score spans the real 2nd-98th
+    percentiles)."""
     snapshot_every: int = 0
     """Also keep a copy of the checkpoint every this many GAN steps, as
     ``checkpoint-step-NNNNNNN.pt`` (0: never), to evaluate along the way."""
@@ -133,7 +140,9 @@ class TrainConfig:
     """What the coefficient critic sees: "whitened" coefficients (unit variance each) or
     "metric" ones (scaled by the basis stds, normalised to unit RMS), so that a direction
     counts as much as it moves the mesh and the critic's Wasserstein distance follows the
-    per-vertex distance."""
+    per-vertex distance, or "code": the frozen decoder's D-number codes (its encoder applied
+    to G's and the real meshes' coefficients; generator_output decoder:D only), where the
+    distribution G must match has D dimensions."""
     minibatch_std: bool = False
     """The coefficient critic's WGAN head also sees the batch's feature std (ProGAN's minibatch
     standard deviation), so a collapsed batch is told from a diverse one."""
@@ -195,6 +204,10 @@ class TrainConfig:
                 "generator_output basis:K needs an affine chart normalisation; set "
                 "normalization=residual (or dataset)"
             )
+        if self.calibration_scale not in ("quantile", "score"):
+            raise TrainingError(
+                f"calibration_scale must be 'quantile' or 'score', got {self.calibration_scale!r}"
+            )
         if self.snapshot_every < 0:
             raise TrainingError(f"snapshot_every must be >= 0, got {self.snapshot_every}")
         if not self.residual_std > 0:
@@ -236,10 +249,15 @@ class TrainConfig:
                 "coefficient_rank_weight needs the coefficient critic "
                 "(coefficient_critic_weight > 0)"
             )
-        if self.coefficient_critic_input not in ("whitened", "metric"):
+        if self.coefficient_critic_input not in ("whitened", "metric", "code"):
             raise TrainingError(
-                "coefficient_critic_input must be 'whitened' or 'metric', got "
+                "coefficient_critic_input must be 'whitened', 'metric' or 'code', got "
                 f"{self.coefficient_critic_input!r}"
+            )
+        if self.coefficient_critic_input == "code" and not self.code_size:
+            raise TrainingError(
+                "coefficient_critic_input=code reads the decoder's codes; it needs "
+                "generator_output=decoder:D"
             )
         if self.chart_critic_every > 1 and self.coefficient_critic_weight <= 0:
             raise TrainingError(

@@ -31,6 +31,7 @@ from rank3dgan.trained.config import (
     config_from_dict,
     model_config_from_dict,
 )
+from rank3dgan.trained.scorer import AttributeScorer
 
 
 def build_networks(
@@ -115,6 +116,24 @@ class TrainedModel:
     refine_steps: int = 100
     """Adam steps that refine E's (z, r) of a real mesh by minimising ||G(z, r) - x||^2 over
     the vertices (GAN inversion from E's estimate; 0 keeps E's answer)."""
+    scorer: AttributeScorer | None = None
+    """Linear rankers of real meshes with the training data's score quantiles (None in
+    checkpoints from before the editing issue): with a quantile calibration, r* is a mesh's
+    position on the real data's scale (:mod:`rank3dgan.trained.editing`)."""
+
+    @property
+    def on_quantile_scale(self) -> bool:
+        """Whether the user's r is the real data's quantile scale (scorer + quantile
+        calibration), so that encode, edit and transfer use the scorer."""
+        cal = self.calibration
+        return self.scorer is not None and cal is not None and cal.scale == "quantile"
+
+    def generator_meshes(self, z: Tensor, r_model: Tensor) -> Tensor:
+        """Meshes (B, V, 3) of G(z, r) with G's own r (no calibration; keeps gradients)."""
+        out = self.generator(z, r_model)
+        if out.verts is not None:
+            return out.verts
+        return lift_charts(self.lift, self.normalizer.denormalize(out.charts, out.log_scale))
 
     @property
     def latent_dim(self) -> int:
@@ -180,13 +199,22 @@ class TrainedModel:
         r (B, A) on the user's scale (not clipped).
 
         E gives the first estimate; ``refine_steps`` (default: the field) Adam steps then
-        minimise the mean squared vertex error of G(z, r) against the mesh.
+        minimise the mean squared vertex error of G(z, r) against the mesh. On the quantile
+        scale (:attr:`on_quantile_scale`), r is the mesh's position on the real data's scale
+        (the scorer's) and only z is refined, with G's r held there.
         """
         verts = torch.as_tensor(verts, dtype=torch.float32, device=self.device)
         if verts.dim() == 2:
             verts = verts[None]
         z, r = self.encoder(*self.charts(verts))
         steps = self.refine_steps if refine_steps is None else refine_steps
+        if self.on_quantile_scale:
+            from rank3dgan.trained.editing import fit_latent
+
+            r_user = self.scorer.position(verts).float()
+            if steps > 0:
+                z = fit_latent(self, verts, z, self.calibration.to_model(r_user), steps)
+            return z, r_user
         if steps > 0:
             z, r = self._refine(verts, z, r, steps)
         return z, (r if self.calibration is None else self.calibration.to_user(r))
@@ -197,12 +225,7 @@ class TrainedModel:
         opt = torch.optim.Adam([z, r], lr=0.05)
         with torch.enable_grad():
             for _ in range(steps):
-                out = self.generator(z, r)
-                if out.verts is not None:
-                    mesh = out.verts
-                else:
-                    charts = self.normalizer.denormalize(out.charts, out.log_scale)
-                    mesh = lift_charts(self.lift, charts)
+                mesh = self.generator_meshes(z, r)
                 # A weak Gaussian prior keeps z where G was trained.
                 loss = ((mesh - verts) ** 2).sum(-1).mean() + 1e-6 * (z**2).mean()
                 opt.zero_grad(set_to_none=True)
@@ -258,7 +281,11 @@ def load_checkpoint(
     calibration = None
     if calibrated and config.calibrate and state.get("calibration") is not None:
         calibration = SliderCalibration.from_state(state["calibration"])
+    scorer = None
+    if state.get("scorer") is not None:
+        scorer = AttributeScorer.from_state(state["scorer"]).to(device)
     return TrainedModel(
+        scorer=scorer,
         generator=generator,
         encoder=encoder,
         critic=critic,

@@ -18,8 +18,9 @@ import torch
 from torch import Tensor
 
 from rank3dgan.trained.calibration import SliderCalibration
+from rank3dgan.trained.scorer import AttributeScorer
 
-__all__ = ["SliderCalibration", "crossing", "fit_calibration"]
+__all__ = ["SliderCalibration", "crossing", "fit_calibration", "fit_quantile_calibration"]
 
 
 def crossing(t: np.ndarray, score: np.ndarray, level: float, side: str) -> float:
@@ -108,4 +109,72 @@ def fit_calibration(
             }  # fmt: skip
         )
     cal = SliderCalibration(torch.tensor(low), torch.tensor(high))
+    return cal, record
+
+
+@torch.no_grad()
+def fit_quantile_calibration(
+    meshes: Callable[[Tensor, Tensor], Tensor],
+    scorer: AttributeScorer,
+    latent_dim: int,
+    device: torch.device | str = "cpu",
+    count: int = 64,
+    points: int = 41,
+    knots: int = 21,
+    q_min: float = 0.05,
+    q_max: float = 0.95,
+    seed: int = 0,
+) -> tuple[SliderCalibration, dict]:
+    """Fit the slider so that the user's r = R puts the median sample at the real data's
+    quantile (R + 1) / 2 of each attribute (clipped to [q_min, q_max] at the slider's ends).
+
+    The scorer (:mod:`rank3dgan.trained.scorer`) measures G(z, t) over a grid of G's r; the
+    median over ``count`` codes, made non-decreasing by a running max, is the score curve. Each
+    user knot u goes to the first t where the curve reaches the real score at quantile
+    (u + 1) / 2. Uniform user r then gives the real data's own spread of the attribute, and
+    r = +-1 lands inside the real 5th-95th percentiles instead of beyond them.
+
+    Args:
+        meshes: (z (B, latent_dim), G's r (B, A)) -> meshes (B, V, 3), uncalibrated.
+        scorer: the real-data scorer of the model's attributes.
+        latent_dim: z's dimension.
+        count: codes per grid point.
+        points: grid points of G's r over [-1, 1].
+        knots: knots of the user's r over [-1, 1].
+        q_min, q_max: the real quantiles of the slider's ends.
+        seed: seeds z.
+
+    Returns:
+        The calibration (``scale="quantile"``) and a JSON-able record: the grid, the median
+        score curves, the knots, and per attribute the fraction of knots whose target the curve
+        reached (``reached`` < 1: G cannot make the real data's extremes at the median).
+    """
+    num_attr = len(scorer.names)
+    z = torch.randn(count, latent_dim, generator=torch.Generator().manual_seed(seed)).to(device)
+    t = np.linspace(-1.0, 1.0, points)
+    u = np.linspace(-1.0, 1.0, knots)
+    q = np.clip((u + 1) / 2, q_min, q_max)
+    model_knots, record = [], {"r": t.tolist(), "user": u.tolist(), "attributes": []}
+    for a in range(num_attr):
+        curve = []
+        for value in t:
+            r = torch.zeros(count, num_attr, device=device)
+            r[:, a] = float(value)
+            curve.append(float(scorer.score(meshes(z, r))[:, a].median()))
+        levels = scorer.level(torch.from_numpy(np.repeat(q[:, None], num_attr, 1)))[:, a].numpy()
+        run = np.maximum.accumulate(np.asarray(curve))
+        row = np.array([crossing(t, curve, float(x), "low") for x in levels])
+        row = np.maximum.accumulate(row)
+        model_knots.append(row)
+        record["attributes"].append(
+            {
+                "score": curve,
+                "targets": levels.tolist(),
+                "model": row.tolist(),
+                "reached": float(np.mean((levels >= run[0]) & (levels <= run[-1]))),
+            }
+        )
+    model = torch.tensor(np.stack(model_knots), dtype=torch.float32)
+    cal = SliderCalibration(model[:, 0], model[:, -1], torch.tensor(u, dtype=torch.float32),
+                            model, "quantile")  # fmt: skip
     return cal, record

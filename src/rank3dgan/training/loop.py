@@ -43,8 +43,8 @@ from rank3dgan.trained.config import (
     model_config_from_dict,
 )
 from rank3dgan.trained.model import build_networks
+from rank3dgan.trained.scorer import AttributeScorer
 from rank3dgan.training import distributed
-from rank3dgan.training.calibration import fit_calibration
 from rank3dgan.training.config import get_preset
 from rank3dgan.training.data import ChartData
 from rank3dgan.training.decoder import train_decoder
@@ -56,11 +56,13 @@ from rank3dgan.training.resume import (  # noqa: F401  (check_resumable: old imp
     set_rng,
     truncate_log,
 )
+from rank3dgan.training.slider import fit_slider, real_rank_scores
 from rank3dgan.training.steps import (
     StepContext,
     chart_critic_step,
     coefficient_critic_step,
     critic_inputs,
+    generated_meshes,
     generator_step,
     update_ema,
 )
@@ -240,10 +242,12 @@ def train(
     autoencoder, decoder_fit = None, state.get("decoder_fit") if state is not None else None
     if config.code_size and state is None:  # on resume G's state dict holds the decoder
         autoencoder, decoder_fit = train_decoder(config, basis, data, dev, proc.main)
-    calibration = calibration_record = None
+    calibration = calibration_record = scorer = None
     if state is not None and state.get("calibration") is not None:
         calibration = SliderCalibration.from_state(state["calibration"])
         calibration_record = state.get("calibration_record")
+    if state is not None and state.get("scorer") is not None:
+        scorer = AttributeScorer.from_state(state["scorer"])
 
     # -- 3. models, optimizers, RNG -----------------------------------------------------------
     torch.manual_seed(config.seed)  # same initial weights in every process
@@ -275,7 +279,7 @@ def train(
     total = resolved["total_steps"]
     steps_per_epoch = resolved["steps_per_epoch"]
     if step < total:  # the GAN goes on: the slider is recalibrated, the encoder retrained
-        calibration = calibration_record = None
+        calibration = calibration_record = scorer = None
         encoder_step = 0
     b_local = config.batch_size // world
     p_local = config.pair_batch_size // world if num_attr else 0
@@ -288,15 +292,20 @@ def train(
     ctx = StepContext(config, data, norm, dev, proc, gen, draw, b_local, p_local, num_attr)
     Dc = opt_c = None
     if config.coefficient_critic_weight > 0:
+        width = basis.size
         with torch.no_grad():  # (N, K): every dataset mesh, indexed like data.verts
             ctx.real_coefficients = basis.coefficients(data.verts).to(dev)
+            if config.coefficient_critic_input == "code":  # the frozen decoder's codes
+                ctx.coefficient_view = G.decoder.encode
+                ctx.real_coefficients = G.decoder.encode(ctx.real_coefficients)
+                width = config.code_size
         with torch.random.fork_rng(devices=[]):  # its own seed; the run's RNG goes on as before
             torch.manual_seed(config.seed + 7)
             scale = None
             if config.coefficient_critic_input == "metric":
                 scale = basis.std / basis.std.square().mean().sqrt()
             Dc = CoefficientCritic(
-                basis.size, num_attr, config.coefficient_critic_widths, config.minibatch_std, scale
+                width, num_attr, config.coefficient_critic_widths, config.minibatch_std, scale
             ).to(dev)
         opt_c = torch.optim.Adam(Dc.parameters(), lr=config.coefficient_critic_lr,
                                  betas=config.betas)  # fmt: skip
@@ -336,6 +345,7 @@ def train(
                 "decoder_fit": decoder_fit,
                 "calibration": calibration.state() if calibration is not None else None,
                 "calibration_record": calibration_record,
+                "scorer": scorer.state() if scorer is not None else None,
             },
             path,
         )
@@ -431,9 +441,12 @@ def train(
         log.record(step, spread)
     if config.calibrate and num_attr and calibration is None and proc.main:
         t0 = time.perf_counter()
-        calibration, calibration_record = calibrate(
-            lambda z, r: D(*critic_inputs(G_ema(z, r))).rank, D, data, norm, model_cfg, config
-        )
+        calibration, calibration_record, scorer = fit_slider(
+            config, dataset, attributes, model_cfg.generator.latent_dim,
+            lambda z, r: generated_meshes(G_ema(z, r), norm, data.lift),
+            lambda z, r: D(*critic_inputs(G_ema(z, r))).rank,
+            lambda: real_rank_scores(D, data, norm), dev,
+        )  # fmt: skip
         values = {"calibration/seconds": time.perf_counter() - t0}
         for q, a in enumerate(attributes):
             values[f"calibration/low/{a}"] = float(calibration.low[q])
@@ -475,30 +488,6 @@ def step_metrics(
         labels = (gen["g_r_1"] > gen["g_r_2"]).long()
         out["acc/rank_fake"] = ranking_accuracy(gen["g_rank_1"], gen["g_rank_2"], labels)[0].item()
     return out
-
-
-def generated_meshes(out, norm: ChartNormalizer, lift: torch.Tensor) -> torch.Tensor:
-    """Meshes (B, V, 3) of a GeneratorOutput: its own vertices when G makes them (basis
-    output), else its charts denormalised and lifted by the cone-smoothed L."""
-    from rank3dgan.geometry.torch_ops import lift_charts
-
-    if out.verts is not None:
-        return out.verts
-    return lift_charts(lift, norm.denormalize(out.charts, out.log_scale))
-
-
-@torch.no_grad()
-def calibrate(score, D, data: ChartData, norm: ChartNormalizer, model_cfg, config: TrainConfig):
-    """The slider calibration of G from its rank-score curve ``score(z, r)`` and D's scores of
-    the training meshes (see :mod:`rank3dgan.training.calibration`)."""
-    idx = data.train_meshes
-    real = torch.cat(
-        [
-            D(*(x for x in norm.normalize(data.raw(idx[a : a + 256])) if x is not None)).rank
-            for a in range(0, len(idx), 256)
-        ]
-    )  # fmt: skip  (N, A)
-    return fit_calibration(score, real, model_cfg.generator.latent_dim, seed=config.seed)
 
 
 def _samples_dir(run_dir: Path) -> Path:

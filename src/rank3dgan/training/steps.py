@@ -53,7 +53,16 @@ class StepContext:
     """Real pairs per process (0 for an unconditional run)."""
     num_attributes: int
     real_coefficients: Tensor | None = None
-    """Whitened basis coefficients of every dataset mesh, (N, K) on the device (basis output)."""
+    """What the coefficient critic reads of every dataset mesh, (N, K) on the device: whitened
+    basis coefficients, or their decoder codes (N, D) under ``coefficient_critic_input=code``."""
+    coefficient_view: Callable[[Tensor], Tensor] | None = None
+    """G's coefficients (B, K) -> what the coefficient critic reads of them (None: as they
+    are; the frozen autoencoder's encoder under ``coefficient_critic_input=code``)."""
+
+    def critic_view(self, coefficients: Tensor) -> Tensor:
+        """G's coefficients as the coefficient critic reads them."""
+        view = self.coefficient_view
+        return coefficients if view is None else view(coefficients)
 
     def real_charts(self, index: Tensor) -> tuple[Tensor, ...]:
         """Normalised charts (and log-scales, when the normaliser has them) of meshes ``index``."""
@@ -120,7 +129,7 @@ def coefficient_critic_step(
     real = ctx.real_coefficients[ctx.data.sample_meshes(b, gen).to(dev)]  # (b, K)
     z, r = ctx.draw(b, gen)
     with torch.no_grad():
-        fake = G.coefficients(z, r)  # no charts: the coefficient critic does not read them
+        fake = ctx.critic_view(G.coefficients(z, r))  # no charts: the critic does not read them
     loss_wgan = wgan_critic_loss(Dc(real).score, Dc(fake).score)
     alpha = torch.rand(b, generator=gen).to(dev)
     loss_gp = gradient_penalty(lambda x: Dc(x).score, real, fake, cfg.gp_weight, alpha)
@@ -178,7 +187,7 @@ def generator_step(
             loss = loss + cfg.rank_weight * logs["rank_fake"]
             logs.update(g_rank_1=scored.rank[:half], g_rank_2=scored.rank[half : 2 * half])
     if Dc is not None:
-        scored = Dc(out.coefficients)
+        scored = Dc(ctx.critic_view(out.coefficients))
         logs["coef_generator"] = wgan_generator_loss(scored.score)
         loss = loss + cfg.coefficient_critic_weight * logs["coef_generator"]
         if ctx.num_attributes and cfg.coefficient_rank_weight > 0:
@@ -239,3 +248,13 @@ def _apply(loss: Tensor, opt: torch.optim.Optimizer, net, process) -> None:
     loss.backward()
     distributed.average_gradients(net, process)
     opt.step()
+
+
+def generated_meshes(out, norm: ChartNormalizer, lift: torch.Tensor) -> torch.Tensor:
+    """Meshes (B, V, 3) of a GeneratorOutput: its own vertices when G makes them (basis
+    output), else its charts denormalised and lifted by the cone-smoothed L."""
+    from rank3dgan.geometry.torch_ops import lift_charts
+
+    if out.verts is not None:
+        return out.verts
+    return lift_charts(lift, norm.denormalize(out.charts, out.log_scale))

@@ -1,0 +1,91 @@
+"""The raised-arms table (arms issue): one JSON row per checkpoint in results/arms.jsonl.
+
+Per system, on anny-arms (lite): COV / 1-NNA and the nearest-real ratio of 300 random samples
+against 300 held-out meshes (per-vertex), and for the raised-arms sweep (16 codes x 7 values of
+r): the arm-angle effect in real SDs, whether its ends sit inside the real 2nd-98th
+percentiles, the arm-length slope (arm-length SDs per arm-angle SD; arm length is the landmark
+path shoulder -> elbow -> wrist) beside the real meshes' own slope, height leakage beside its
+real slope, and the per-vertex nearest-real ratio of the sweep meshes and of their ends.
+
+    python benchmarks/arms.py --data data/arms3000 --system NAME=CKPT [--label L] [--append]
+    python benchmarks/arms.py --table
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from diversity import RESULTS, row
+
+FILE = RESULTS / "arms.jsonl"
+
+
+def summary(result: dict) -> dict:
+    """The arms issue's figures of one ``diversity.row`` result."""
+    g, real = result["distribution"]["generated"], result["distribution"]["real"]
+    c = result["control"]["raised_arms"]
+    effect = c["effect_sd"]
+    length = c["leakage_detail"]["arm_length"]
+    height = c["leakage_detail"]["height"]
+    return {
+        "cov": g["cov"],
+        "one_nna": g["one_nna"],
+        "random_nearest_ratio": g["nearest_mm"] / real["nearest_mm"],
+        "effect_sd": effect,
+        "ends_inside": c["ends_inside"],
+        "arm_length_slope": length["effect_sd"] / effect,
+        "arm_length_real_slope": length["real_slope"],
+        "height_leakage": height["leakage"],
+        "height_real_slope": height["real_slope"],
+        "sweep_nearest_ratio": c["nearest_ratio_sweep"],
+        "ends_nearest_ratio": c["nearest_ratio_ends"],
+    }
+
+
+def table(rows: list[dict]) -> str:
+    head = ["row", "system", "step", "COV", "1-NNA", "random nearest ×", "angle effect SD",
+            "ends inside", "arm-length slope (real)", "height leak (real)", "sweep nearest ×",
+            "ends nearest ×"]  # fmt: skip
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        s = r["summary"]
+        out.append("| " + " | ".join([
+            r.get("label", ""), r["system"], str(r["step"]), f"{s['cov']:.2f}",
+            f"{s['one_nna']:.2f}", f"{s['random_nearest_ratio']:.2f}", f"{s['effect_sd']:+.2f}",
+            str(s["ends_inside"]),
+            f"{s['arm_length_slope']:+.2f} ({s['arm_length_real_slope']:+.2f})",
+            f"{s['height_leakage']:.2f} ({s['height_real_slope']:.2f})",
+            f"{s['sweep_nearest_ratio']:.2f}", f"{s['ends_nearest_ratio']:.2f}",
+        ]) + " |")  # fmt: skip
+    return "\n".join(out)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", help="anny-arms dataset directory")
+    parser.add_argument("--system", action="append", default=[], metavar="NAME=CKPT")
+    parser.add_argument("--samples", type=int, default=300)
+    parser.add_argument("--label", default="", help="stored with each row (e.g. the recipe)")
+    parser.add_argument("--append", action="store_true", help="append to arms.jsonl")
+    parser.add_argument("--table", action="store_true", help="print arms.jsonl as markdown")
+    args = parser.parse_args()
+    if args.table:
+        rows = [json.loads(x) for x in FILE.read_text().splitlines() if x.strip()]
+        print(table(rows))
+        return
+    from rank3dgan.data import load_dataset
+
+    dataset = load_dataset(args.data)
+    for item in args.system:
+        name, _, path = item.partition("=")
+        result = row(name, path, dataset, args.samples, control=True)
+        result = {"label": args.label, "data": args.data, "summary": summary(result), **result}
+        print(json.dumps(result["summary"]), flush=True)
+        if args.append:
+            with open(FILE, "a") as f:
+                f.write(json.dumps(result) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,159 @@
+"""The slider of a trained model, fitted after the GAN phase or refitted on a checkpoint:
+the attribute scorer of the real data and the calibration of the user's r
+(``calibration_scale``: "quantile", the real data's quantiles as the scorer measures them, or
+"score", round two's linear map onto the critic's rank-score range).
+
+``rank3dgan calibrate CKPT --data DIR --out NEW.pt`` refits both on a trained checkpoint
+without training anything (:func:`recalibrate`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from rank3dgan.data.pairs import TRAIN
+from rank3dgan.trained.calibration import SliderCalibration
+from rank3dgan.trained.config import TrainingError
+from rank3dgan.trained.scorer import AttributeScorer, fit_scorer
+from rank3dgan.training.calibration import fit_calibration, fit_quantile_calibration
+
+
+def dataset_scorer(dataset, attributes: tuple[str, ...]) -> AttributeScorer:
+    """The scorer of ``attributes`` fitted on a dataset's training meshes and training pairs.
+
+    Raises:
+        TrainingError: an attribute the dataset does not have, or whose pairs compare nothing.
+    """
+    names = list(dataset.attribute_names)
+    missing = [a for a in attributes if a not in names]
+    if missing:
+        raise TrainingError(f"{dataset.path}: no attribute {missing} (it has {names})")
+    train = np.flatnonzero(dataset.mesh_split == TRAIN)
+    row = -np.ones(len(dataset.mesh_split), dtype=np.int64)
+    row[train] = np.arange(len(train))
+    p = dataset.pairs
+    i, j = row[p.i], row[p.j]
+    keep = (p.split == TRAIN) & (i >= 0) & (j >= 0)
+    labels = p.labels[keep][:, [names.index(a) for a in attributes]]
+    verts = torch.from_numpy(np.array(dataset.verts[train], dtype=np.float32))
+    try:
+        return fit_scorer(verts, i[keep], j[keep], labels, tuple(attributes))
+    except ValueError as exc:
+        raise TrainingError(f"{dataset.path}: {exc}") from None
+
+
+@torch.no_grad()
+def fit_slider(
+    config,
+    dataset,
+    attributes: tuple[str, ...],
+    latent_dim: int,
+    meshes: Callable[[Tensor, Tensor], Tensor],
+    rank_score: Callable[[Tensor, Tensor], Tensor],
+    real_rank_scores: Callable[[], Tensor],
+    device: torch.device | str,
+) -> tuple[SliderCalibration, dict, AttributeScorer]:
+    """Scorer and calibration of a trained G.
+
+    Args:
+        config: the run's TrainConfig (``calibration_scale``, seed).
+        dataset: its dataset.
+        attributes: the ranked attributes, in r's order.
+        latent_dim: z's dimension.
+        meshes: (z, G's r) -> meshes (B, V, 3) of G.
+        rank_score: (z, G's r) -> the critic's rank scores (B, A) of G(z, r) ("score" scale).
+        real_rank_scores: () -> the critic's rank scores of the training meshes (N, A).
+        device: where z lives.
+
+    Returns:
+        The calibration, its JSON-able record, and the scorer (fitted either way: encode,
+        edit and transfer use it on the quantile scale, evaluate reports it on both).
+    """
+    scorer = dataset_scorer(dataset, attributes).to(device)
+    if config.calibration_scale == "quantile":
+        cal, record = fit_quantile_calibration(meshes, scorer, latent_dim, device, seed=config.seed)
+    else:
+        cal, record = fit_calibration(rank_score, real_rank_scores(), latent_dim, seed=config.seed)
+    return cal, record, scorer
+
+
+def recalibrate(
+    checkpoint: str | os.PathLike, data_dir: str | os.PathLike, out: str | os.PathLike,
+    scale: str = "quantile", overwrite: bool = False,
+) -> dict:  # fmt: skip
+    """Refit the scorer and the slider calibration of a trained checkpoint on its dataset.
+
+    Args:
+        checkpoint: a training or exported checkpoint.
+        data_dir: the dataset it was trained on (same template).
+        out: the new checkpoint (written atomically; the input is left as it is).
+        scale: "quantile" or "score" (see the module).
+        overwrite: replace an existing ``out``.
+
+    Returns:
+        The calibration record, with ``"out"``.
+
+    Raises:
+        TrainingError: unreadable checkpoint, a dataset on another template or without the
+            model's attributes, an existing ``out`` without ``overwrite``.
+    """
+    import dataclasses
+
+    from rank3dgan.data import load_dataset
+    from rank3dgan.trained.checkpoint import read_checkpoint, save_checkpoint
+    from rank3dgan.trained.config import config_from_dict, config_to_dict
+    from rank3dgan.trained.model import load_checkpoint
+
+    out = Path(out)
+    if out.exists() and not overwrite:
+        raise TrainingError(f"{out} exists; choose another --out or pass --overwrite")
+    if scale not in ("quantile", "score"):
+        raise TrainingError(f"scale must be 'quantile' or 'score', got {scale!r}")
+    state = read_checkpoint(checkpoint, "cpu")
+    model = load_checkpoint(checkpoint, calibrated=False)
+    dataset = load_dataset(data_dir)
+    if dataset.verts.shape[1:] != model.template_verts.shape or not np.array_equal(
+        np.asarray(dataset.faces), model.faces
+    ):
+        raise TrainingError(
+            f"{dataset.path}: its meshes are not on the checkpoint's template "
+            f"({dataset.verts.shape[1]} vs {len(model.template_verts)} vertices); give the "
+            "dataset the model was trained on"
+        )
+    config = dataclasses.replace(model.config, calibrate=True, calibration_scale=scale)
+    attributes = model.attribute_names
+    if not attributes:
+        raise TrainingError(f"{checkpoint}: an unconditional model has no slider to calibrate")
+
+    def real_rank_scores() -> Tensor:
+        verts = torch.from_numpy(np.array(dataset.verts[dataset.mesh_split == TRAIN], np.float32))
+        return torch.cat([model.rank(verts[a : a + 256]) for a in range(0, len(verts), 256)])
+
+    cal, record, scorer = fit_slider(
+        config, dataset, attributes, model.latent_dim, model.generator_meshes,
+        lambda z, r: model.critic(*model.charts(model.generator_meshes(z, r))).rank,
+        real_rank_scores, model.device,
+    )  # fmt: skip
+    state["config"] = config_to_dict(config)
+    if isinstance(state.get("resolved"), dict):
+        state["resolved"]["config"] = state["config"]
+    config_from_dict(state["config"])  # the stored form reads back
+    state.update(calibration=cal.state(), calibration_record=record, scorer=scorer.state())
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_checkpoint(state, out)
+    return {**record, "out": str(out)}
+
+
+@torch.no_grad()
+def real_rank_scores(D, data, norm) -> Tensor:
+    """The chart critic's rank scores of the training meshes of a run's ChartData, (N, A)."""
+    idx = data.train_meshes
+    parts = [D(*(x for x in norm.normalize(data.raw(idx[a : a + 256])) if x is not None)).rank
+             for a in range(0, len(idx), 256)]  # fmt: skip
+    return torch.cat(parts)

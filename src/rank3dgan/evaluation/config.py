@@ -27,5 +27,12 @@ class EvalConfig:
     """Steps of the quick FCN trained when none is given."""
     batch: int = 64
     """Meshes per forward pass."""
+    editing_meshes: int = 40
+    """Held-out meshes encoded for the editing section's Spearman of r* and round trip (0:
+    no editing section)."""
+    editing_pairs: int = 10
+    """Heavy/light held-out pairs the editing section transfers, both ways."""
+    editing_edits: int = 8
+    """Held-out meshes the editing section edits to each measured ``--to`` value."""
     seed: int = 0
     """Seeds z, r and every subset draw."""

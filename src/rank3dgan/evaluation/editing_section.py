@@ -7,9 +7,10 @@ On held-out real meshes with known attribute values:
   ``|G(E(x)) - x|`` (mean per-vertex distance, mm);
 - **transfer**: over pairs of held-out meshes from opposite ends of the attribute (each pair
   both ways), the fraction of the reference-target difference that the output carries,
-  ``(m(out) - m(target)) / (m(reference) - m(target))``, on the attribute's geometric measure
-  (volume for weight, the arm angle for raised arms) or, without one, a ridge estimate of the
-  attribute fitted on the training meshes' vertices;
+  ``(m(out) - m(target)) / (m(reference) - m(target))``, on the measure that defines the
+  attribute where there is one (the arm angle for raised arms) and otherwise a ridge estimate
+  of the attribute fitted on the training meshes' vertices (volume is not weight: the heaviest
+  held-out body can have less volume than the lightest one, when it is shorter);
 - **edit --to R**: the real-data quantile that the edited mesh's measure lands at, against the
   asked (R + 1) / 2, for R in ``EDIT_TARGETS``.
 """
@@ -21,11 +22,13 @@ import torch
 
 from rank3dgan.evaluation.control import spearman
 from rank3dgan.evaluation.estimators import RidgeEstimator
-from rank3dgan.evaluation.measures import MEASURE_OF, mesh_measures
+from rank3dgan.evaluation.measures import mesh_measures
 from rank3dgan.trained.editing import edit_to, transfer_attribute
 
 EDIT_TARGETS = (-0.6, 0.0, 0.6)
 """The ``edit --to`` values measured."""
+DEFINING = {"raised_arms": "arm_angle"}
+"""Geometric measures that define an attribute (the others are judged by ridge estimates)."""
 
 
 def editing_report(model, dataset, meshes: int = 40, pairs: int = 10, edits: int = 8,
@@ -65,7 +68,7 @@ def editing_report(model, dataset, meshes: int = 40, pairs: int = 10, edits: int
 
     def measure(verts: np.ndarray, a: str) -> np.ndarray:
         geo = mesh_measures(verts, dataset.faces, closed, landmarks=landmarks)
-        m = MEASURE_OF.get(a)
+        m = DEFINING.get(a)
         return geo[m] if m in geo else ridge.predict(verts)[:, known.index(a)]
 
     pick = np.sort(rng.choice(held, min(meshes, len(held)), replace=False))
@@ -77,12 +80,12 @@ def editing_report(model, dataset, meshes: int = 40, pairs: int = 10, edits: int
     for a in known:
         q, c = names.index(a), list(dataset.attribute_names).index(a)
         truth = truth_all[:, c]
-        row: dict = {"measure": MEASURE_OF.get(a, f"ridge {a}"), "roundtrip_mm": roundtrip}
+        row: dict = {"measure": DEFINING.get(a, f"ridge {a}"), "roundtrip_mm": roundtrip}
         rq = r[:, q].cpu().numpy()
         row["spearman_r"] = spearman(rq, truth[pick])
         row["r_outside"] = float(np.mean(np.abs(rq) > 1))
-        if MEASURE_OF.get(a) not in mesh_measures(real[:2], dataset.faces, closed,
-                                                   landmarks=landmarks):  # fmt: skip
+        if DEFINING.get(a) not in mesh_measures(real[:2], dataset.faces, closed,
+                                                 landmarks=landmarks):  # fmt: skip
             row["measure"] = f"ridge {a}"
         real_m = np.sort(measure(real, a))
         # Transfer: the heaviest and lightest held-out meshes, paired, both ways.
@@ -111,7 +114,7 @@ def editing_report(model, dataset, meshes: int = 40, pairs: int = 10, edits: int
                 landed.append(float(np.searchsorted(real_m, value) / len(real_m)))
                 asked.append((to + 1) / 2)
         err = np.abs(np.asarray(landed) - np.asarray(asked))
-        row["edit_to"] = {"asked": asked, "landed": landed,
-                          "mean_abs_error": float(err.mean()), "max_abs_error": float(err.max())}  # fmt: skip
+        row["edit_to"] = {"asked": asked, "landed": landed, "mean_abs_error": float(err.mean()),
+                          "max_abs_error": float(err.max())}  # fmt: skip
         out[a] = row
     return out

@@ -8,6 +8,7 @@ meshes (the reference of every distribution metric); a capped subset of its trai
 
 This module makes the sets and composes the sections: mean-FID / KID (:mod:`.fid_section`),
 ranking (:mod:`.ranking_section`), estimators and slider control (:mod:`.control_section`),
+editing and transfer (:mod:`.editing_section`),
 distribution metrics, the encoder round trip, and the rows against DESIGN.md §7 targets
 (:mod:`.targets`). "Pipeline" is defined in :mod:`.mesh_sets`.
 """
@@ -31,6 +32,7 @@ from rank3dgan.evaluation.control_section import (
     known_attributes,
 )
 from rank3dgan.evaluation.distribution import mesh_distances, mmd_cov, nearest_real, one_nna
+from rank3dgan.evaluation.editing_section import editing_report
 from rank3dgan.evaluation.estimators import RidgeEstimator
 from rank3dgan.evaluation.fcn import ChartFeatureNet
 from rank3dgan.evaluation.fid_section import fid_report, resolve_fcn
@@ -213,6 +215,12 @@ def evaluate(
         np.linalg.norm(pipe_holdout - real_holdout, axis=-1).mean() * MM
     )
     timings["reconstruction"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    if cfg.editing_meshes > 0 and model.attribute_names:
+        report["editing"] = editing_report(model, ds, cfg.editing_meshes, cfg.editing_pairs,
+                                           cfg.editing_edits, cfg.seed)  # fmt: skip
+    timings["editing"] = time.perf_counter() - t
 
     report["targets"] = target_rows(report, closed)
     report["secondary"] = secondary_rows(report)

@@ -31,6 +31,24 @@ def _fmt(x: Any, digits: int = 3) -> str:
     return str(x)
 
 
+def _editing_lines(editing: dict) -> list[str]:
+    """The report's editing section (``editing_section``)."""
+    if not editing:
+        return []
+    lines = ["## Editing and transfer (held-out real meshes)", "",
+             "| attribute | measure | r* Spearman | r* outside [-1, 1] | round trip mm | "
+             "transfer carried: mean (min, max; pairs) | edit --to: mean / max quantile error |",
+             "|---|---|---|---|---|---|---|"]  # fmt: skip
+    for name, e in editing.items():
+        tr, ed = e["transfer"], e["edit_to"]
+        lines.append(
+            f"| {name} | {e['measure']} | {_fmt(e['spearman_r'])} | {_fmt(e['r_outside'])} | "
+            f"{_fmt(e['roundtrip_mm'])} | {tr['mean']:.0%} ({tr['min']:.0%}, {tr['max']:.0%};"
+            f" {tr['pairs']}) | {_fmt(ed['mean_abs_error'])} / {_fmt(ed['max_abs_error'])} |"
+        )
+    return [*lines, ""]
+
+
 def _plots(report: dict, out: Path, model: Any, ds: Any) -> dict[str, str]:
     try:
         import matplotlib
@@ -182,6 +200,7 @@ def write_report(report: dict, out_dir: str | os.PathLike, model: Any, ds: Any, 
     ]
     if "nearest" in pictures:
         lines += [f"![nearest real]({pictures['nearest']})", ""]
+    lines += _editing_lines(clean.get("editing") or {})
     rank = clean.get("ranking_accuracy")
     if rank:
         lines += ["## Ranking accuracy (critic rank head, held-out real pairs)", ""]

@@ -15,6 +15,13 @@ TARGETS = {  # DESIGN.md §7 (CPU presets)
     "one_nna": 0.65,
     "ranking_accuracy": 0.97,
     "reconstruction_mm_body": 15.0,
+    # editing issue
+    "editing_spearman": 0.95,
+    "transfer_low": 0.9,
+    "transfer_high": 1.1,
+    "transfer_min": 0.75,
+    "edit_to_error": 0.1,
+    "editing_roundtrip_mm_body": 10.0,
     # secondary rows
     "control_rho_cpu": 0.9,
     "leakage_rho": 0.3,
@@ -71,6 +78,24 @@ def target_rows(report: dict, closed: bool) -> dict:
     out["one_nna"] = _row(report.get("one_nna"), TARGETS["one_nna"], False)
     rank = report.get("ranking_accuracy") or {}
     out["ranking_accuracy"] = _row(rank.get("mean"), TARGETS["ranking_accuracy"], True)
+    for name, entry in (report.get("editing") or {}).items():
+        out[f"editing_spearman[{name}]"] = _row(
+            entry["spearman_r"], TARGETS["editing_spearman"], True
+        )
+        tr = entry["transfer"]
+        band = TARGETS["transfer_low"] <= tr["mean"] <= TARGETS["transfer_high"]
+        out[f"transfer_mean[{name}]"] = {
+            "value": tr["mean"], "target": [TARGETS["transfer_low"], TARGETS["transfer_high"]],
+            "higher_is_better": None, "met": bool(band),
+        }  # fmt: skip
+        out[f"transfer_min[{name}]"] = _row(tr["min"], TARGETS["transfer_min"], True)
+        out[f"edit_to_error[{name}]"] = _row(
+            entry["edit_to"]["mean_abs_error"], TARGETS["edit_to_error"], False
+        )
+        if closed:
+            out[f"editing_roundtrip_mm[{name}]"] = _row(
+                entry["roundtrip_mm"], TARGETS["editing_roundtrip_mm_body"], False
+            )
     if closed:
         out["reconstruction_mm"] = _row(
             report.get("reconstruction_mm"), TARGETS["reconstruction_mm_body"], False

@@ -126,6 +126,13 @@ class TrainConfig:
     attribute)."""
     rank_weight: float = 1.0
     """nu, weight of the generated-pair rank loss in L_G (the real-pair loss in L_D has 1)."""
+    quantile_weight: float = 0.0
+    """Weight in L_G of ``mean(((s(G(z, r)) - S((r + 1) / 2)) / sd)^2)``: s is the attribute
+    scorer fitted on the training pairs before the GAN (:mod:`rank3dgan.trained.scorer`), S its
+    real training scores' quantile function (clipped to the 2nd-98th percentiles) and sd their
+    std, so that G's r means the real data's quantile of the attribute whatever z is (r is then
+    identifiable for editing, and uniform r gives the data's own spread). 0: off; basis or
+    decoder output only."""
     coefficient_critic_weight: float = 0.0
     """Weight in L_G of a second, MLP critic on G's basis coefficients
     (:mod:`rank3dgan.models.coefficient_critic`; generator_output basis:K only; 0: off). It
@@ -242,6 +249,13 @@ class TrainConfig:
             )
         if self.decoder_steps < 0:
             raise TrainingError(f"decoder_steps must be >= 0, got {self.decoder_steps}")
+        if self.quantile_weight < 0:
+            raise TrainingError(f"quantile_weight must be >= 0, got {self.quantile_weight}")
+        if self.quantile_weight > 0 and self.basis_size is None:
+            raise TrainingError(
+                "quantile_weight scores G's meshes, which the chart head makes only through the "
+                "lift; use generator_output=basis:K (or decoder:D) or quantile_weight=0"
+            )
         if self.least_change_weight > 0 and not self.pairs_share_z:
             raise TrainingError("least_change_weight needs pairs_share_z=true")
         if self.coefficient_rank_weight > 0 and self.coefficient_critic_weight <= 0:

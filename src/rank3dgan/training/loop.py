@@ -56,7 +56,7 @@ from rank3dgan.training.resume import (  # noqa: F401  (check_resumable: old imp
     set_rng,
     truncate_log,
 )
-from rank3dgan.training.slider import fit_slider, real_rank_scores
+from rank3dgan.training.slider import dataset_scorer, fit_slider, real_rank_scores
 from rank3dgan.training.steps import (
     StepContext,
     chart_critic_step,
@@ -290,6 +290,8 @@ def train(
         return z.to(dev), r.to(dev)
 
     ctx = StepContext(config, data, norm, dev, proc, gen, draw, b_local, p_local, num_attr)
+    if config.quantile_weight > 0 and num_attr:
+        ctx.scorer = dataset_scorer(dataset, attributes).to(dev)
     Dc = opt_c = None
     if config.coefficient_critic_weight > 0:
         width = basis.size

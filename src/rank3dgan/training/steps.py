@@ -29,7 +29,9 @@ from rank3dgan.models.losses import (
     wgan_critic_loss,
     wgan_generator_loss,
 )
+from rank3dgan.trained.calibration import interp
 from rank3dgan.trained.config import TrainConfig
+from rank3dgan.trained.scorer import AttributeScorer
 from rank3dgan.training import distributed
 from rank3dgan.training.data import ChartData
 
@@ -58,6 +60,22 @@ class StepContext:
     coefficient_view: Callable[[Tensor], Tensor] | None = None
     """G's coefficients (B, K) -> what the coefficient critic reads of them (None: as they
     are; the frozen autoencoder's encoder under ``coefficient_critic_input=code``)."""
+
+    scorer: AttributeScorer | None = None
+    """The real-data scorer of the quantile loss (``quantile_weight`` > 0), on the device."""
+
+    def quantile_loss(self, verts: Tensor, r: Tensor) -> Tensor:
+        """mean(((s(verts) - S((r + 1) / 2)) / sd)^2) over samples and attributes (see
+        ``TrainConfig.quantile_weight``): verts (B, V, 3), r (B, A) G's r."""
+        sc = self.scorer
+        sorted_scores = sc.sorted_scores.to(verts)
+        grid = torch.linspace(0, 1, sorted_scores.shape[1], device=verts.device)
+        q = ((r + 1) / 2).clamp(0.02, 0.98)
+        target = torch.stack(
+            [interp(q[:, a], grid, sorted_scores[a]) for a in range(r.shape[1])], dim=1
+        )
+        spread = sorted_scores.std(dim=1).clamp_min(1e-12)
+        return ((sc.score(verts) - target) / spread).square().mean()
 
     def critic_view(self, coefficients: Tensor) -> Tensor:
         """G's coefficients as the coefficient critic reads them."""
@@ -161,8 +179,8 @@ def generator_step(
 
     Returns:
         ``{"generator"}`` and the terms that are on (``"rank_fake"``, ``"coef_generator"``,
-        ``"coef_rank_fake"``, ``"least_change"``), plus the chart critic's rank scores of the
-        pairs and their r (``"g_rank_1", "g_rank_2", "g_r_1", "g_r_2"``) for the accuracy
+        ``"coef_rank_fake"``, ``"quantile"``, ``"least_change"``), plus the chart critic's
+        rank scores of the pairs and their r (``"g_rank_1", "g_rank_2", "g_r_1", "g_r_2"``) for the accuracy
         log, all detached.
     """
     cfg, b = ctx.config, ctx.batch
@@ -195,6 +213,9 @@ def generator_step(
                 scored.rank[:half], scored.rank[half : 2 * half], r1, r2
             )
             loss = loss + cfg.coefficient_rank_weight * logs["coef_rank_fake"]
+    if cfg.quantile_weight > 0 and ctx.num_attributes:
+        logs["quantile"] = ctx.quantile_loss(out.verts, r)
+        loss = loss + cfg.quantile_weight * logs["quantile"]
     if cfg.least_change_weight > 0 and ctx.num_attributes:
         c = out.coefficients
         logs["least_change"] = (c[:half] - c[half : 2 * half]).square().sum(1).mean()

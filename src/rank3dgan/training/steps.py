@@ -180,8 +180,8 @@ def generator_step(
     Returns:
         ``{"generator"}`` and the terms that are on (``"rank_fake"``, ``"coef_generator"``,
         ``"coef_rank_fake"``, ``"quantile"``, ``"least_change"``), plus the chart critic's
-        rank scores of the pairs and their r (``"g_rank_1", "g_rank_2", "g_r_1", "g_r_2"``) for the accuracy
-        log, all detached.
+        rank scores of the pairs and their r (``"g_rank_1", "g_rank_2", "g_r_1", "g_r_2"``) for
+        the accuracy log, all detached.
     """
     cfg, b = ctx.config, ctx.batch
     z, r = ctx.draw(b, ctx.generator)

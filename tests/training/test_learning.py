@@ -132,13 +132,18 @@ def test_quantile_calibration_puts_the_median_sample_at_the_asked_quantile():
     cal, record = fit_quantile_calibration(meshes, scorer, 4, count=3, points=601, knots=21)
     assert cal.scale == "quantile" and record["attributes"][0]["reached"] == 1.0
     u = torch.linspace(-1, 1, 41)[:, None]
-    q = ((u + 1) / 2).clamp(0.05, 0.95)
+    q = 0.04 + 0.92 * (u + 1) / 2  # the 4th to the 96th percentile
     torch.testing.assert_close(cal.to_model(u), (-1.5 + 3 * q) / 3, atol=2e-3, rtol=0)
-    torch.testing.assert_close(cal.to_user(cal.to_model(u[5:-5])), u[5:-5], atol=1e-4, rtol=0)
+    torch.testing.assert_close(cal.to_user(cal.to_model(u)), u, atol=1e-4, rtol=0)
+    # Beyond the slider's ends the map goes on linearly (a transfer to an extreme reference).
+    beyond = torch.tensor([[1.05]])
+    torch.testing.assert_close(cal.to_model(beyond), (-1.5 + 3 * (0.04 + 0.92 * 1.025)) / 3
+                               * torch.ones(1, 1), atol=2e-3, rtol=0)  # fmt: skip
     # The scorer's quantile and position of meshes, and its level at quantiles.
     x = torch.tensor([[[-1.5, 0, 0]], [[0.0, 0, 0]], [[0.75, 0, 0]]])
     torch.testing.assert_close(scorer.quantile(x)[:, 0], torch.tensor([0.0, 0.5, 0.75]))
-    torch.testing.assert_close(scorer.position(x)[:, 0], torch.tensor([-1.0, 0.0, 0.5]))
+    expected = 2 * (torch.tensor([0.0, 0.5, 0.75]) - 0.04) / 0.92 - 1
+    torch.testing.assert_close(scorer.position(x)[:, 0], expected)
     torch.testing.assert_close(scorer.level(torch.tensor([[0.25]])), torch.tensor([[-0.75]]))
 
 

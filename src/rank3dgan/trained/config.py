@@ -70,9 +70,9 @@ class TrainConfig:
     so that the slider spans the data's range and no further."""
     calibration_scale: str = "quantile"
     """What the calibrated slider means: "quantile" (r = R puts the median sample at the real
-    training meshes' quantile (R + 1) / 2 of the attribute, as a linear ranker fitted on the
-    training pairs scores it, clipped to the 5th-95th percentiles at R = +-1; encode, edit and
-    transfer then read r* from that scorer: :mod:`rank3dgan.trained.editing`) or "score"
+    training meshes' quantile 0.04 + 0.92 (R + 1) / 2 of the attribute, as a linear ranker
+    fitted on the training pairs scores it; encode, edit and transfer then read r* from that
+    scorer: :mod:`rank3dgan.trained.editing`) or "score"
     (round two: a linear map onto where the critic's median rank score spans the real 2nd-98th
     percentiles)."""
     snapshot_every: int = 0

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from rank3dgan.trained.scorer import quantile_of_user
 from rank3dgan.training.calibration import crossing
 
 
@@ -87,7 +88,7 @@ def edit_to(
     """One mesh with one attribute set to ``to`` on the user's scale.
 
     On the quantile scale the output is the sample of the mesh's z* whose score sits at the
-    real data's quantile (to + 1) / 2; otherwise G(z*, r*) with r*'s column replaced by ``to``.
+    real data's quantile ``quantile_of_user(to)`` (within 0.04 of (to + 1) / 2); otherwise G(z*, r*) with r*'s column replaced by ``to``.
 
     Args:
         model: a TrainedModel or a baseline model (``encode`` and ``meshes`` on the user's r).
@@ -105,7 +106,7 @@ def edit_to(
     applied = r.clone()
     applied[0, column] = to
     if _scored(model):
-        quantile = torch.full((1, r.shape[1]), (to + 1) / 2)
+        quantile = torch.full((1, r.shape[1]), float(quantile_of_user(to)))
         level = model.scorer.level(quantile)[:, column]
         applied[0, column] = r_for_score(model, z, r, column, level)[0]
     out = model.meshes(z, applied)[0]

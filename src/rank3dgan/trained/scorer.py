@@ -9,10 +9,13 @@ coefficients, fitted on the same training pairs (Bradley-Terry: P(i > j) = sigmo
 c_j))), orders the whole range (Spearman 0.99 in the issue's trial) and is linear in the
 vertices, so it applies to any mesh on the template: a real one, G's, or a baseline's.
 
-Its scores of the training meshes give the data's scale: a mesh's *position* is
-``2 F(s(x)) - 1``, F the empirical distribution of the training scores, so position 0 is the
-median real mesh and +-1 the extremes. This is the user's scale of r (``edit --to R`` lands at
-quantile (R + 1) / 2; :mod:`rank3dgan.trained.calibration` maps it onto G's r).
+Its scores of the training meshes give the data's scale: a mesh's quantile is F(s(x)), F the
+empirical distribution of the training scores, and its *position* on the user's scale is that
+quantile mapped linearly from [4%, 96%] (``QUANTILE_ENDS``) onto [-1, 1]: position 0 is the
+median real mesh, +-1 the 4th and 96th percentiles, so the slider's ends stay inside the real
+range and ``edit --to R`` lands within 0.04 of quantile (R + 1) / 2 (exactly at
+:func:`quantile_of_user` (R)). Real meshes beyond those percentiles have positions up to
++-1.087. :mod:`rank3dgan.trained.calibration` maps positions onto G's r.
 """
 
 from __future__ import annotations
@@ -22,6 +25,21 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 from torch import Tensor
+
+QUANTILE_ENDS = (0.04, 0.96)
+"""The real quantiles at the user's r = -1 and +1."""
+
+
+def quantile_of_user(r: Tensor | np.ndarray | float):
+    """The real quantile a position on the user's scale stands for (linear, not clipped)."""
+    lo, hi = QUANTILE_ENDS
+    return lo + (hi - lo) * (r + 1) / 2
+
+
+def user_of_quantile(q: Tensor | np.ndarray | float):
+    """The position on the user's scale of a real quantile (inverse of quantile_of_user)."""
+    lo, hi = QUANTILE_ENDS
+    return 2 * (q - lo) / (hi - lo) - 1
 
 
 @dataclass
@@ -59,8 +77,9 @@ class AttributeScorer:
         return self.quantile_of_score(self.score(verts))
 
     def position(self, verts: Tensor) -> Tensor:
-        """Position on the user's scale, ``2 quantile - 1``: (B, V, 3) -> (B, A) in [-1, 1]."""
-        return 2 * self.quantile(verts) - 1
+        """Position on the user's scale (:func:`user_of_quantile` of the quantile): (B, V, 3)
+        -> (B, A), in [-1.087, 1.087]."""
+        return user_of_quantile(self.quantile(verts))
 
     def level(self, quantile: Tensor) -> Tensor:
         """The score at real-data quantiles (B, A) in [0, 1] -> (B, A)."""

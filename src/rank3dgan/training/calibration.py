@@ -18,7 +18,7 @@ import torch
 from torch import Tensor
 
 from rank3dgan.trained.calibration import SliderCalibration
-from rank3dgan.trained.scorer import AttributeScorer
+from rank3dgan.trained.scorer import AttributeScorer, quantile_of_user
 
 __all__ = ["SliderCalibration", "crossing", "fit_calibration", "fit_quantile_calibration"]
 
@@ -121,18 +121,17 @@ def fit_quantile_calibration(
     count: int = 64,
     points: int = 41,
     knots: int = 21,
-    q_min: float = 0.05,
-    q_max: float = 0.95,
     seed: int = 0,
 ) -> tuple[SliderCalibration, dict]:
     """Fit the slider so that the user's r = R puts the median sample at the real data's
-    quantile (R + 1) / 2 of each attribute (clipped to [q_min, q_max] at the slider's ends).
+    quantile ``quantile_of_user(R)`` of each attribute (4% at R = -1, 96% at +1; within 0.04
+    of (R + 1) / 2 everywhere: :mod:`rank3dgan.trained.scorer`).
 
     The scorer (:mod:`rank3dgan.trained.scorer`) measures G(z, t) over a grid of G's r; the
     median over ``count`` codes, made non-decreasing by a running max, is the score curve. Each
-    user knot u goes to the first t where the curve reaches the real score at quantile
-    (u + 1) / 2. Uniform user r then gives the real data's own spread of the attribute, and
-    r = +-1 lands inside the real 5th-95th percentiles instead of beyond them.
+    user knot u goes to the first t where the curve reaches the real score at that quantile.
+    Uniform user r then gives the real data's own spread of the attribute (between its 4th and
+    96th percentiles), and r = +-1 lands inside the real range instead of beyond it.
 
     Args:
         meshes: (z (B, latent_dim), G's r (B, A)) -> meshes (B, V, 3), uncalibrated.
@@ -141,7 +140,6 @@ def fit_quantile_calibration(
         count: codes per grid point.
         points: grid points of G's r over [-1, 1].
         knots: knots of the user's r over [-1, 1].
-        q_min, q_max: the real quantiles of the slider's ends.
         seed: seeds z.
 
     Returns:
@@ -153,7 +151,7 @@ def fit_quantile_calibration(
     z = torch.randn(count, latent_dim, generator=torch.Generator().manual_seed(seed)).to(device)
     t = np.linspace(-1.0, 1.0, points)
     u = np.linspace(-1.0, 1.0, knots)
-    q = np.clip((u + 1) / 2, q_min, q_max)
+    q = quantile_of_user(u)
     model_knots, record = [], {"r": t.tolist(), "user": u.tolist(), "attributes": []}
     for a in range(num_attr):
         curve = []

@@ -88,7 +88,8 @@ def edit_to(
     """One mesh with one attribute set to ``to`` on the user's scale.
 
     On the quantile scale the output is the sample of the mesh's z* whose score sits at the
-    real data's quantile ``quantile_of_user(to)`` (within 0.04 of (to + 1) / 2); otherwise G(z*, r*) with r*'s column replaced by ``to``.
+    real data's quantile ``quantile_of_user(to)`` (within 0.04 of (to + 1) / 2); otherwise
+    G(z*, r*) with r*'s column replaced by ``to``.
 
     Args:
         model: a TrainedModel or a baseline model (``encode`` and ``meshes`` on the user's r).

@@ -20,6 +20,7 @@ MODELS = {  # name -> (prepare source, source options)
     "face-happy-cpu.pt": ("anny-face", None),
     "body-weight-gender-cpu.pt": ("anny-body-lite", None),
     "arms-raised-cpu.pt": ("anny-arms", {"lite": True}),
+    "face-age-gender-cpu.pt": ("anny-face", None),
 }
 LEAK_MEASURES = {"anny-face": ("height", "width", "depth")}
 """Leakage the cards bound, per source (default: height and overall size)."""
@@ -28,6 +29,11 @@ LEAK_TARGETS = {"anny-face": {"height": 0.2, "width": 0.2, "depth": 0.2}}
 TARGETS = {"effect_sd": 1.0, "sweep_ratio": 1.5, "random_ratio": 1.5, "cov": 0.5, "one_nna": 0.65}
 """DESIGN.md §7 targets a card reports as met or not (``targets_met``); the shipped-model test
 asserts each met one on a fresh re-measurement."""
+
+
+EDIT_TARGETS = {"spearman_r": 0.95, "transfer_low": 0.9, "transfer_high": 1.1,
+                "transfer_min": 0.75, "edit_to": 0.1}  # fmt: skip
+"""The editing issue's targets (r* Spearman, transfer carried, edit --to quantile error)."""
 
 
 def card(name: str, source: str, options: dict | None, report: dict) -> tuple[dict, list[str]]:
@@ -59,6 +65,25 @@ def card(name: str, source: str, options: dict | None, report: dict) -> tuple[di
             "sweep_ratio_at_most": round(c["sweep_nearest_real_ratio"] + 0.5, 3),
             "ends_inside": c["ends"]["inside"],
         }
+        e = (report.get("editing") or {}).get(attribute)
+        if e is not None:  # the editing issue's figures and targets
+            tr = e["transfer"]
+            sliders[attribute]["editing"] = {
+                "measure": e["measure"],
+                "spearman_r": round(e["spearman_r"], 3),
+                "transfer_mean": round(tr["mean"], 3),
+                "transfer_min": round(tr["min"], 3),
+                "edit_to_error": round(e["edit_to"]["mean_abs_error"], 3),
+                "roundtrip_mm": round(e["roundtrip_mm"], 2),
+                "targets_met": {
+                    "spearman_r": e["spearman_r"] >= EDIT_TARGETS["spearman_r"],
+                    "transfer_mean": EDIT_TARGETS["transfer_low"]
+                    <= tr["mean"]
+                    <= EDIT_TARGETS["transfer_high"],
+                    "transfer_min": tr["min"] >= EDIT_TARGETS["transfer_min"],
+                    "edit_to_error": e["edit_to"]["mean_abs_error"] <= EDIT_TARGETS["edit_to"],
+                },
+            }
         leak_text = ", ".join(f"{m} {v:.2f}" for m, v in leak.items())
         rows.append(
             f"| {name.removesuffix('.pt')} | {attribute} | {c['effect_sd']:+.2f} SD of "

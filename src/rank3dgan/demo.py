@@ -1,8 +1,9 @@
 """``make demo``: the main job on the built-in data (the anny body model from PyPI).
 
 With the shipped models (``models/body-weight-cpu.pt``, ``face-happy-cpu.pt``,
-``body-weight-gender-cpu.pt``, ``arms-raised-cpu.pt``) the demo generates the weight, happy
-and raised-arms sweeps and the weight x gender plane: OBJ meshes, ``grid.png`` and
+``body-weight-gender-cpu.pt``, ``arms-raised-cpu.pt``, ``face-age-gender-cpu.pt``) the demo
+generates the weight, happy and raised-arms sweeps, the body's weight x gender plane and the
+face's age x gender plane: OBJ meshes, ``grid.png`` and
 ``latents.json`` under ``out/demo/``. Until they are trained, it runs the geometry core on
 the built-in anny bodies instead: each template's multi-chart tensor, a picture of the charts
 and the mesh -> charts -> mesh round-trip report (errors in mm).
@@ -25,6 +26,7 @@ SHIPPED = (
     ("face-happy-cpu.pt", ("happy",), "face-happy"),
     ("body-weight-gender-cpu.pt", ("weight", "gender"), "body-weight-gender"),
     ("arms-raised-cpu.pt", ("raised_arms",), "arms-raised"),
+    ("face-age-gender-cpu.pt", ("age", "gender"), "face-age-gender"),
 )
 """(checkpoint in models/, attributes swept (two: a plane), output folder under out/demo/)."""
 

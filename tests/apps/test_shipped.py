@@ -11,11 +11,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 from rank3dgan.apps.edit import edit, transfer
 from rank3dgan.apps.generate import generate
-from rank3dgan.apps.latents import load_model
 
 MODELS = Path(os.environ.get("RANK3DGAN_MODELS", Path(__file__).resolve().parents[2] / "models"))
 SHIPPED = [
@@ -23,6 +21,7 @@ SHIPPED = [
     ("face-happy-cpu.pt", "happy"),
     ("body-weight-gender-cpu.pt", "weight"),
     ("arms-raised-cpu.pt", "raised_arms"),
+    ("face-age-gender-cpu.pt", "age"),
 ]
 CARDS = Path(__file__).resolve().parents[2] / "models" / "cards.json"
 
@@ -127,6 +126,16 @@ def test_shipped_random_samples_cover_the_data_as_the_card_says(name, tmp_path):
 
 @pytest.mark.parametrize(("name", "attribute"), SHIPPED)
 def test_shipped_model_edits_and_transfers(name, attribute, tmp_path):
+    """The apps run on the shipped file, and the editing section (r* Spearman, transfer
+    carried, edit --to) re-measured on fresh held-out meshes with the independent measures
+    holds each editing target the card reports as met (within the sampling error of 6
+    transfers and 9 edits: 0.1 on the means)."""
+    import json
+
+    from rank3dgan.data import prepare_dataset
+    from rank3dgan.evaluation.editing_section import editing_report
+    from rank3dgan.trained import load_checkpoint
+
     path = _shipped(name)
     pair = generate(path, tmp_path / "pair", attributes=(attribute,), steps=2, size=32)
     low, high = pair.files
@@ -134,12 +143,46 @@ def test_shipped_model_edits_and_transfers(name, attribute, tmp_path):
     assert np.isfinite(edited.verts).all() and edited.grid.is_file()
     moved = transfer(path, high, low, tmp_path / "moved.obj", attribute=attribute)
     assert np.isfinite(moved.verts).all() and moved.out.is_file()
-    assert moved.info["r_applied"] == pytest.approx(np.clip(moved.info["r_reference"], -1, 1))
-    if moved.info["r_applied"] > moved.info["r_target"] + 0.2:
-        # The target took a clearly larger value: the ranker puts it above the target's
-        # reconstruction G(z_target, r_target) (edit's first mesh).
-        loaded = load_model(path)
-        column = loaded.attribute_index(attribute)
-        both = torch.from_numpy(np.stack([edited.verts[0], moved.verts[0]]))
-        scores = loaded.model.rank(both)[:, column]
-        assert scores[1] > scores[0], scores
+    card = json.loads(CARDS.read_text())[name]
+    data = prepare_dataset(
+        card["source"], tmp_path / "data", n_meshes=200, n_pairs=60, holdout=0.2, seed=13,
+        attributes=tuple(card["attributes"]), source_options=card.get("source_options"),
+    )  # fmt: skip
+    model = load_checkpoint(path)
+    report = editing_report(model, data, meshes=16, pairs=3, edits=3)
+    # Through the real CLI: edit --to on a held-out mesh, judged by a ridge estimate fitted on
+    # the fresh training meshes (where among them the edited mesh's estimate lands).
+    from rank3dgan.apps.meshio import read_mesh, write_mesh
+    from rank3dgan.cli import main as cli_main
+    from rank3dgan.evaluation.estimators import RidgeEstimator
+
+    train = data.mesh_split == 0
+    names = list(data.attribute_names)
+    ridge = RidgeEstimator.fit(data.verts[train], data.attributes[train], names)
+    real = np.sort(ridge.predict(data.verts[train])[:, names.index(attribute)])
+    mesh = write_mesh(data.verts[np.flatnonzero(~train)[0]], data.faces, tmp_path / "in.obj", "obj")
+    landed = {}
+    for to in (-0.6, 0.6):
+        out = tmp_path / f"to{to:+.1f}.obj"
+        args = ["edit", "--checkpoint", str(path), "--mesh", str(mesh), "--attribute", attribute,
+                "--to", str(to), "--out", str(out)]  # fmt: skip
+        assert cli_main(args) == 0
+        value = ridge.predict(read_mesh(out)[0][None])[0, names.index(attribute)]
+        landed[to] = np.searchsorted(real, value) / len(real)
+    assert landed[0.6] > landed[-0.6], landed  # the right direction
+    e = card["sliders"].get(attribute, {}).get("editing")
+    if e is not None and e["targets_met"]["edit_to_error"]:
+        assert abs(landed[0.6] - 0.8) <= 0.2 and abs(landed[-0.6] - 0.2) <= 0.2, landed
+    for attr, expected in card["sliders"].items():
+        got, e = report[attr], expected.get("editing")
+        # Whatever the card says, a transfer moves the target towards the reference.
+        assert got["transfer"]["mean"] > 0.3, got["transfer"]
+        if e is None:
+            continue
+        met = e["targets_met"]
+        if met["spearman_r"]:
+            assert got["spearman_r"] >= 0.95 - 0.05, got["spearman_r"]
+        if met["transfer_mean"]:
+            assert 0.8 <= got["transfer"]["mean"] <= 1.2, got["transfer"]
+        if met["edit_to_error"]:
+            assert got["edit_to"]["mean_abs_error"] <= 0.2, got["edit_to"]

@@ -233,6 +233,7 @@ class TrainConfig:
                   "coefficient_critic_weight": self.coefficient_critic_weight > 0,
                   "coefficient_rank_weight": self.coefficient_rank_weight > 0,
                   "least_change_weight": self.least_change_weight > 0,
+                  "quantile_weight": self.quantile_weight > 0,
                   "chart_critic_every": self.chart_critic_every > 1}  # fmt: skip
             flags = {"latent_skip": "false", "chart_critic_every": "1"}
             if any(on.values()):
@@ -251,11 +252,6 @@ class TrainConfig:
             raise TrainingError(f"decoder_steps must be >= 0, got {self.decoder_steps}")
         if self.quantile_weight < 0:
             raise TrainingError(f"quantile_weight must be >= 0, got {self.quantile_weight}")
-        if self.quantile_weight > 0 and self.basis_size is None:
-            raise TrainingError(
-                "quantile_weight scores G's meshes, which the chart head makes only through the "
-                "lift; use generator_output=basis:K (or decoder:D) or quantile_weight=0"
-            )
         if self.least_change_weight > 0 and not self.pairs_share_z:
             raise TrainingError("least_change_weight needs pairs_share_z=true")
         if self.coefficient_rank_weight > 0 and self.coefficient_critic_weight <= 0:

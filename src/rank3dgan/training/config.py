@@ -82,6 +82,12 @@ _BODY_CPU = dict(
     coefficient_rank_weight=1.0,
     chart_critic_every=4,
     least_change_weight=0.05,
+    # The editing issue (benchmarks/results/editing.md): a loss that puts the scorer's score of
+    # G(z, r) at the real quantile (r + 1) / 2 makes r mean the attribute whatever z is. At
+    # step 600 of lite3000: transfer carries 99% of the weight difference (95-103%), edit --to
+    # lands 0.02 from its quantile, r* Spearman 0.993; COV 0.56, 1-NNA 0.57, volume +1.58 SD,
+    # height leakage 0.02 (without it, the shipped model: 81%, 0.075, 0.856 via E).
+    quantile_weight=1.0,
     calibrate=True,
     steps=1200,
     encoder_steps=500,
@@ -91,6 +97,7 @@ _BODY_CPU = dict(
 )
 COEFFICIENT_OPTIONS_OFF = dict(
     latent_skip=False,
+    quantile_weight=0.0,
     coefficient_critic_weight=0.0,
     coefficient_rank_weight=0.0,
     least_change_weight=0.0,

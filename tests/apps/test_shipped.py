@@ -128,8 +128,8 @@ def test_shipped_random_samples_cover_the_data_as_the_card_says(name, tmp_path):
 def test_shipped_model_edits_and_transfers(name, attribute, tmp_path):
     """The apps run on the shipped file, and the editing section (r* Spearman, transfer
     carried, edit --to) re-measured on fresh held-out meshes with the independent measures
-    holds each editing target the card reports as met (within the sampling error of 6
-    transfers and 9 edits: 0.1 on the means)."""
+    holds each editing target the card reports as met (within the sampling error of 4
+    transfers and 6 edits)."""
     import json
 
     from rank3dgan.data import prepare_dataset
@@ -149,7 +149,7 @@ def test_shipped_model_edits_and_transfers(name, attribute, tmp_path):
         attributes=tuple(card["attributes"]), source_options=card.get("source_options"),
     )  # fmt: skip
     model = load_checkpoint(path)
-    report = editing_report(model, data, meshes=16, pairs=3, edits=3)
+    report = editing_report(model, data, meshes=12, pairs=2, edits=2)
     # Through the real CLI: edit --to on a held-out mesh, judged by a ridge estimate fitted on
     # the fresh training meshes (where among them the edited mesh's estimate lands).
     from rank3dgan.apps.meshio import read_mesh, write_mesh

@@ -116,8 +116,8 @@ def resolve(
         # A basis cannot have more directions than the training meshes span.
         size = max(1, train_meshes - 1)
         notes.append(
-            f"a basis of {config.basis_size} directions needs more than {train_meshes} "
-            f"training meshes; using {size}"
+            f"generator_output {config.generator_output} needs a basis of {config.basis_size} "
+            f"directions, more than {train_meshes} training meshes span; using {size}"
         )
         if config.code_size:
             config = dataclasses.replace(

@@ -58,6 +58,11 @@ def table(rows: list[dict]) -> str:
             f"{s['height_leakage']:.2f} ({s['height_real_slope']:.2f})",
             f"{s['sweep_nearest_ratio']:.2f}", f"{s['ends_nearest_ratio']:.2f}",
         ]) + " |")  # fmt: skip
+    if rows:  # the ceiling: 300 other real meshes against the same held-out ones
+        real = rows[0]["distribution"]["real"]
+        slope = rows[0]["summary"]["arm_length_real_slope"]
+        out.append(f"| real vs real | | | {real['cov']:.2f} | {real['one_nna']:.2f} | 1.00 | | | "
+                   f"{slope:+.2f} (real) | | | |")  # fmt: skip
     return "\n".join(out)
 
 

@@ -115,6 +115,82 @@ def card(name: str, source: str, options: dict | None, report: dict) -> tuple[di
     return entry, rows
 
 
+def card_table(report: dict, source: str) -> str:
+    """The model card's metric table (markdown) of one evaluation report."""
+    yes = {True: "yes", False: "**no**", None: "—"}
+    lines = ["| metric | value | target | met |", "|---|---|---|---|"]
+    measures = LEAK_MEASURES.get(source, ("height", "size"))
+    face = source == "anny-face"
+    for a in report["attributes"]:
+        c = report["control"][a]
+        ends = c["ends"]
+        lines.append(
+            f"| {a}: effect on {c['effect_measure']} | **{c['effect_sd']:+.2f} SD** | "
+            f"≥ {TARGETS['effect_sd']} | {yes[c['effect_sd'] >= TARGETS['effect_sd']]} |"
+        )
+        lines.append(
+            f"| {a}: sweep ends inside the real 2nd–98th percentiles | medians "
+            f"{ends['low_end_median']:.3g} and {ends['high_end_median']:.3g} in "
+            f"[{ends['real_p2']:.3g}, {ends['real_p98']:.3g}]; "
+            f"{ends['low_end_below_p2']:.0%} of r = −1 below, "
+            f"{ends['high_end_above_p98']:.0%} of r = +1 above | inside | "
+            f"{yes[bool(ends['inside'])]} |"
+        )
+        for m in measures:
+            if m in c["leakage"]:
+                lk = c["leakage"][m]
+                limit = 0.2 if face else 0.1
+                judged = face or (a == "weight" and m == "height")
+                lines.append(
+                    f"| {a}: {m} leakage (real slope) | {lk['leakage']:.2f} "
+                    f"({lk['real_slope']:.2f}) | {'≤ ' + str(limit) if judged else ''} | "
+                    f"{yes[lk['leakage'] <= limit] if judged else ''} |"
+                )
+        lines.append(
+            f"| {a}: nearest real, sweeps | {c['sweep_nearest_real_ratio']:.2f}× | "
+            f"≤ 1.5× | {yes[c['sweep_nearest_real_ratio'] <= 1.5]} |"
+        )
+        e = (report.get("editing") or {}).get(a)
+        if e is not None:
+            tr, ed = e["transfer"], e["edit_to"]
+            lines.append(
+                f"| {a}: r* Spearman with the true value (held-out) | "
+                f"{e['spearman_r']:.3f} | ≥ 0.95 | {yes[e['spearman_r'] >= 0.95]} |"
+            )
+            ok = 0.9 <= tr["mean"] <= 1.1 and tr["min"] >= 0.75
+            lines.append(
+                f"| {a}: transfer carries ({e['measure']}, {tr['pairs']} pairs) | "
+                f"{tr['mean']:.0%} (min {tr['min']:.0%}, max {tr['max']:.0%}) | "
+                f"90–110%, none < 75% | {yes[ok]} |"
+            )
+            lines.append(
+                f"| {a}: edit --to R, quantile error mean / max | "
+                f"{ed['mean_abs_error']:.3f} / {ed['max_abs_error']:.3f} | ≤ 0.1 | "
+                f"{yes[ed['mean_abs_error'] <= 0.1]} |"
+            )
+    near = report["nearest_real"]["ratio"]
+    lines.append(f"| nearest real, random samples | {near:.2f}× | ≤ 1.5× | {yes[near <= 1.5]} |")
+    lines.append(
+        f"| COV / 1-NNA ({report['distribution_meshes']} samples vs held-out) | "
+        f"**{report['cov']:.2f} / {report['one_nna']:.2f}** | ≥ 0.5 / ≤ 0.65 | "
+        f"{yes[report['cov'] >= 0.5 and report['one_nna'] <= 0.65]} |"
+    )
+    acc = report["ranking_accuracy"]["mean"]
+    lines.append(
+        f"| held-out ranking accuracy (critic) | {acc:.3f} | ≥ 0.97 | {yes[acc >= 0.97]} |"
+    )
+    lines.append(
+        f"| round trip G(E(x)), held-out | {report['reconstruction_mm']:.1f} mm | "
+        f"{'≤ 15 mm' if not face else ''} | "
+        f"{yes[report['reconstruction_mm'] <= 15] if not face else ''} |"
+    )
+    lines.append(
+        f"| mean-FID (matched; real floor) | {report['mean_fid_matched']:.4f} "
+        f"({report['mean_fid_real_floor']:.4f}) | | |"
+    )
+    return "\n".join(lines)
+
+
 def main() -> None:
     cards, rows = {}, []
     for name, (source, options) in MODELS.items():
@@ -129,6 +205,10 @@ def main() -> None:
           "rank acc | G(E(x)) | mean-FID (floor) |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
+    for name, (source, _) in MODELS.items():
+        path = ROOT / "models" / "reports" / name.removesuffix(".pt") / "results.json"
+        if path.is_file():
+            print(f"\n## {name}\n\n" + card_table(json.loads(path.read_text()), source))
 
 
 if __name__ == "__main__":

@@ -73,6 +73,8 @@ def test_dry_run_shows_the_options(lite, tmp_path, capsys):
     assert config["coefficient_critic_weight"] == 0.5 and config["minibatch_std"] is True
     assert config["least_change_weight"] == 0.05 and config["chart_critic_every"] == 3
     assert config["coefficient_critic_steps"] == 4 and config["coefficient_rank_weight"] == 0.2
+    # The CPU presets' quantile loss and slider scale.
+    assert config["quantile_weight"] == 1.0 and config["calibration_scale"] == "quantile"
     assert not (tmp_path / "r").exists()
 
 
@@ -86,6 +88,10 @@ def test_dry_run_shows_the_options(lite, tmp_path, capsys):
         (dict(generator_output="basis:8", chart_critic_every=0), "chart_critic_every"),
         (dict(generator_output="basis:8", chart_critic_every=2), "without a critic"),
         (dict(generator_output="basis:8", coefficient_critic_weight=-1.0), ">= 0"),
+        (dict(generator_output="charts", quantile_weight=1.0), "quantile_weight=0"),
+        (dict(generator_output="basis:8", quantile_weight=-1.0), ">= 0"),
+        (dict(generator_output="basis:8", calibration_scale="pixels"), "calibration_scale"),
+        (dict(generator_output="basis:8", coefficient_critic_input="code"), "decoder:D"),
     ],
 )
 def test_combinations_it_cannot_serve_are_refused(fields, message):
@@ -169,3 +175,27 @@ def test_latent_skip_starts_g_as_the_gaussian_on_the_coefficients(lite, tmp_path
     with pytest.raises(TrainingError, match="latent_skip"):
         TrainConfig(generator_output="charts", latent_skip=True, chart_critic_every=2,
                     coefficient_critic_weight=1.0)  # fmt: skip
+
+
+def test_the_quantile_loss_puts_g_at_the_asked_quantiles(lite, tmp_path):
+    """30 fast steps with the quantile loss bring the scorer's score of G(z, r) much closer to
+    the real quantile (r + 1) / 2 than 30 steps without it."""
+    from rank3dgan.data import load_dataset
+    from rank3dgan.trained import load_checkpoint
+    from rank3dgan.training.slider import dataset_scorer
+    from rank3dgan.training.steps import quantile_loss
+
+    scorer = dataset_scorer(load_dataset(lite), ("weight",))
+    error = {}
+    for weight in (0.0, 5.0):
+        overrides = dict(QUICK, **COEF, quantile_weight=weight, lr_generator=1e-2)
+        run = tmp_path / f"q{weight}"
+        path = train("cpu-body", lite, run, steps=30, overrides=overrides)
+        model = load_checkpoint(path, calibrated=False)
+        z = model.sample_latents(64, seed=5)
+        r = torch.linspace(-1, 1, 64)[:, None]
+        with torch.no_grad():
+            error[weight] = float(quantile_loss(scorer, model.generator_meshes(z, r), r))
+    assert error[5.0] < 0.5 * error[0.0], error
+    log = (tmp_path / "q5.0" / "log.jsonl").read_text()
+    assert any("loss/quantile" in line for line in log.splitlines())

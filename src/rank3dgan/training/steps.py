@@ -65,17 +65,8 @@ class StepContext:
     """The real-data scorer of the quantile loss (``quantile_weight`` > 0), on the device."""
 
     def quantile_loss(self, verts: Tensor, r: Tensor) -> Tensor:
-        """mean(((s(verts) - S((r + 1) / 2)) / sd)^2) over samples and attributes (see
-        ``TrainConfig.quantile_weight``): verts (B, V, 3), r (B, A) G's r."""
-        sc = self.scorer
-        sorted_scores = sc.sorted_scores.to(verts)
-        grid = torch.linspace(0, 1, sorted_scores.shape[1], device=verts.device)
-        q = ((r + 1) / 2).clamp(0.02, 0.98)
-        target = torch.stack(
-            [interp(q[:, a], grid, sorted_scores[a]) for a in range(r.shape[1])], dim=1
-        )
-        spread = sorted_scores.std(dim=1).clamp_min(1e-12)
-        return ((sc.score(verts) - target) / spread).square().mean()
+        """:func:`quantile_loss` with the run's scorer."""
+        return quantile_loss(self.scorer, verts, r)
 
     def critic_view(self, coefficients: Tensor) -> Tensor:
         """G's coefficients as the coefficient critic reads them."""
@@ -85,6 +76,26 @@ class StepContext:
     def real_charts(self, index: Tensor) -> tuple[Tensor, ...]:
         """Normalised charts (and log-scales, when the normaliser has them) of meshes ``index``."""
         return tuple(x for x in self.norm.normalize(self.data.raw(index)) if x is not None)
+
+
+def quantile_loss(scorer: AttributeScorer, verts: Tensor, r: Tensor) -> Tensor:
+    """mean(((s(verts) - S((r + 1) / 2)) / sd)^2) over samples and attributes (see
+    ``TrainConfig.quantile_weight``): s the scorer, S its training scores' quantile function
+    (quantiles clipped to [0.02, 0.98]), sd their std.
+
+    Args:
+        scorer: the real-data scorer, on verts' device.
+        verts: (B, V, 3) G's meshes.
+        r: (B, A) G's r.
+    """
+    sorted_scores = scorer.sorted_scores.to(verts)
+    grid = torch.linspace(0, 1, sorted_scores.shape[1], device=verts.device)
+    q = ((r + 1) / 2).clamp(0.02, 0.98)
+    target = torch.stack(
+        [interp(q[:, a], grid, sorted_scores[a]) for a in range(r.shape[1])], dim=1
+    )
+    spread = sorted_scores.std(dim=1).clamp_min(1e-12)
+    return ((scorer.score(verts) - target) / spread).square().mean()
 
 
 def critic_inputs(out) -> tuple[Tensor, ...]:

@@ -1,8 +1,8 @@
 """The raised-arms table (arms issue): one JSON row per checkpoint in results/arms.jsonl.
 
 Per system, on anny-arms (lite): COV / 1-NNA and the nearest-real ratio of 300 random samples
-against 300 held-out meshes (per-vertex), and for the raised-arms sweep (16 codes x 7 values of
-r): the arm-angle effect in real SDs, whether its ends sit inside the real 2nd-98th
+against 300 held-out meshes (per-vertex), and for the raised-arms sweep (64 codes x 7 values of
+r; ``--sweeps``): the arm-angle effect in real SDs, whether its ends sit inside the real 2nd-98th
 percentiles, the arm-length slope (arm-length SDs per arm-angle SD; arm length is the landmark
 path shoulder -> elbow -> wrist) beside the real meshes' own slope, height leakage beside its
 real slope, and the per-vertex nearest-real ratio of the sweep meshes and of their ends.
@@ -40,18 +40,21 @@ def summary(result: dict) -> dict:
         "height_real_slope": height["real_slope"],
         "sweep_nearest_ratio": c["nearest_ratio_sweep"],
         "ends_nearest_ratio": c["nearest_ratio_ends"],
+        "sweeps": int(c.get("sweeps", 0)),
     }
 
 
 def table(rows: list[dict]) -> str:
-    head = ["row", "system", "step", "COV", "1-NNA", "random nearest ×", "angle effect SD",
+    head = ["row", "system", "step", "codes swept", "COV", "1-NNA", "random nearest ×",
+            "angle effect SD",
             "ends inside", "arm-length slope (real)", "height leak (real)", "sweep nearest ×",
             "ends nearest ×"]  # fmt: skip
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         s = r["summary"]
         out.append("| " + " | ".join([
-            r.get("label", ""), r["system"], str(r["step"]), f"{s['cov']:.2f}",
+            r.get("label", ""), r["system"], str(r["step"]), str(s.get("sweeps") or 16),
+            f"{s['cov']:.2f}",
             f"{s['one_nna']:.2f}", f"{s['random_nearest_ratio']:.2f}", f"{s['effect_sd']:+.2f}",
             str(s["ends_inside"]),
             f"{s['arm_length_slope']:+.2f} ({s['arm_length_real_slope']:+.2f})",
@@ -61,7 +64,7 @@ def table(rows: list[dict]) -> str:
     if rows:  # the ceiling: 300 other real meshes against the same held-out ones
         real = rows[0]["distribution"]["real"]
         slope = rows[0]["summary"]["arm_length_real_slope"]
-        out.append(f"| real vs real | | | {real['cov']:.2f} | {real['one_nna']:.2f} | 1.00 | | | "
+        out.append(f"| real vs real | | | | {real['cov']:.2f} | {real['one_nna']:.2f} | 1.00 | | | "
                    f"{slope:+.2f} (real) | | | |")  # fmt: skip
     return "\n".join(out)
 
@@ -71,6 +74,9 @@ def main() -> None:
     parser.add_argument("--data", help="anny-arms dataset directory")
     parser.add_argument("--system", action="append", default=[], metavar="NAME=CKPT")
     parser.add_argument("--samples", type=int, default=300)
+    parser.add_argument("--sweeps", type=int, default=64,
+                        help="codes swept (the arm-length slope varies by 0.1-0.2 between "
+                        "sets of 16 codes)")  # fmt: skip
     parser.add_argument("--label", default="", help="stored with each row (e.g. the recipe)")
     parser.add_argument("--append", action="store_true", help="append to arms.jsonl")
     parser.add_argument("--table", action="store_true", help="print arms.jsonl as markdown")
@@ -84,7 +90,7 @@ def main() -> None:
     dataset = load_dataset(args.data)
     for item in args.system:
         name, _, path = item.partition("=")
-        result = row(name, path, dataset, args.samples, control=True)
+        result = row(name, path, dataset, args.samples, control=True, sweeps=args.sweeps)
         result = {"label": args.label, "data": args.data, "summary": summary(result), **result}
         print(json.dumps(result["summary"]), flush=True)
         if args.append:

@@ -92,11 +92,13 @@ def template_control(model, dataset, sweeps: int = 16, steps: int = 7, seed: int
             "nearest_ratio_sweep": float(near.mean() / unit),
             "nearest_ratio_ends": float(near[:, [0, -1]].mean() / unit),
             "holdout_nearest_mm": unit,
+            "sweeps": sweeps,
         }
     return out
 
 
-def row(name: str, path: str, dataset, samples: int, control: bool, fcn=None) -> dict:
+def row(name: str, path: str, dataset, samples: int, control: bool, fcn=None,
+        sweeps: int = 16) -> dict:  # fmt: skip
     from rank3dgan.evaluation.sample_distribution import distribution_report
 
     model = load_system(path)
@@ -105,7 +107,7 @@ def row(name: str, path: str, dataset, samples: int, control: bool, fcn=None) ->
     out["distribution"] = distribution_report(model, dataset, samples=samples, fcn=fcn)
     template = out["distribution"]["distance"] == "per-vertex"
     if control and model.attribute_names and template:
-        out["control"] = template_control(model, dataset)
+        out["control"] = template_control(model, dataset, sweeps=sweeps)
     out["seconds"] = time.perf_counter() - t
     return out
 

@@ -85,13 +85,16 @@ def card(name: str, source: str, options: dict | None, report: dict) -> tuple[di
                 },
             }
         leak_text = ", ".join(f"{m} {v:.2f}" for m, v in leak.items())
+        edit_text = "—"
+        if e is not None:
+            edit_text = f"{e['transfer']['mean']:.0%} ({e['spearman_r']:.2f})"
         rows.append(
             f"| {name.removesuffix('.pt')} | {attribute} | {c['effect_sd']:+.2f} SD of "
             f"{c['effect_measure']} | {leak_text} | {c['sweep_nearest_real_ratio']:.2f}× / "
             f"{report['nearest_real']['ratio']:.2f}× | {report['cov']:.2f} / "
             f"{report['one_nna']:.2f} | {report['ranking_accuracy'][attribute]['accuracy']:.3f} | "
             f"{report['reconstruction_mm']:.1f} mm | {report['mean_fid_matched']:.3f} "
-            f"({report['mean_fid_real_floor']:.3f}) |"
+            f"({report['mean_fid_real_floor']:.3f}) | {edit_text} |"
         )
     entry = {
         "source": source,
@@ -202,8 +205,8 @@ def main() -> None:
         rows += lines
     (ROOT / "models" / "cards.json").write_text(json.dumps(cards, indent=1) + "\n")
     print("| model | slider | effect | leakage | nearest real sweep / random | COV / 1-NNA | "
-          "rank acc | G(E(x)) | mean-FID (floor) |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|")
+          "rank acc | G(E(x)) | mean-FID (floor) | transfer (r* ρ) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
     for name, (source, _) in MODELS.items():
         path = ROOT / "models" / "reports" / name.removesuffix(".pt") / "results.json"

@@ -60,7 +60,7 @@ def test_shipped_slider_meets_its_model_card_on_independent_measures(name, tmp_p
         attributes=tuple(card["attributes"]), source_options=card.get("source_options"),
     ).path  # fmt: skip
     cfg = EvalConfig(n_samples=32, sweep_latents=16, sweep_steps=3, kid_subsets=2,
-                     max_train_reference=240, fcn_steps=1)  # fmt: skip
+                     max_train_reference=240, fcn_steps=1, editing_meshes=0)  # fmt: skip
     report = evaluate(path, data, config=cfg)
     for attribute, expected in card["sliders"].items():
         control = report["control"][attribute]

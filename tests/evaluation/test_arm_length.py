@@ -13,7 +13,7 @@ from rank3dgan.evaluation import EvalConfig, evaluate
 from planted import planted_model
 
 CFG = EvalConfig(n_samples=16, sweep_latents=8, sweep_steps=3, kid_subsets=2,
-                 max_train_reference=200, fcn_steps=1)  # fmt: skip
+                 max_train_reference=200, fcn_steps=1, editing_meshes=0)  # fmt: skip
 
 
 @pytest.fixture(scope="module")

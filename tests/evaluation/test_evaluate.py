@@ -20,7 +20,15 @@ from rank3dgan.evaluation import (
 )
 
 TINY = EvalConfig(
-    n_samples=8, sweep_latents=2, sweep_steps=3, kid_subsets=3, max_train_reference=20, fcn_steps=2
+    n_samples=8,
+    sweep_latents=2,
+    sweep_steps=3,
+    kid_subsets=3,
+    max_train_reference=20,
+    fcn_steps=2,
+    editing_meshes=6,
+    editing_pairs=2,
+    editing_edits=2,
 )
 
 
@@ -127,6 +135,13 @@ def test_evaluate_reports_every_metric(checkpoint, lite_data, fcn_path, tmp_path
     saved = json.loads((tmp_path / "rep" / "results.json").read_text())
     assert saved["mean_fid"] == report["mean_fid"]
     assert (tmp_path / "rep" / "sweep_weight.png").exists()
+    # The editing section: r* against the true weight, transfer, edit --to, and its rows.
+    editing = report["editing"]["weight"]
+    assert -1 <= editing["spearman_r"] <= 1 and editing["roundtrip_mm"] > 0
+    assert editing["transfer"]["pairs"] == 4 and len(editing["edit_to"]["landed"]) == 6
+    assert {"editing_spearman[weight]", "transfer_mean[weight]", "edit_to_error[weight]",
+            "editing_roundtrip_mm[weight]"} <= set(report["targets"])  # fmt: skip
+    assert "## Editing and transfer" in (tmp_path / "rep" / "report.md").read_text()
 
 
 def test_evaluate_without_fcn_trains_a_quick_one_and_says_so(checkpoint, lite_data):

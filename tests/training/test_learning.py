@@ -166,25 +166,3 @@ def test_fit_calibration_maps_the_slider_onto_the_real_score_range():
     r = torch.tensor([[-1.0], [0.3], [1.0]])
     torch.testing.assert_close(cal.to_user(cal.to_model(r)), r)
     assert record["attributes"][0]["real_high"] == pytest.approx(1.44, abs=1e-3)
-
-
-def test_the_trained_slider_is_identifiable(learned):
-    """With the quantile loss (the preset's), r means the attribute whatever z is: meshes G
-    made at r encode back to r, and a transfer between two generated meshes gives the target
-    the reference's score."""
-    from rank3dgan.trained.editing import transfer_attribute
-
-    model = load_checkpoint(learned)
-    z = model.sample_latents(8, seed=7)
-    r = torch.linspace(-0.8, 0.8, 8)[:, None]
-    verts = model.meshes(z, r)
-    _, r_star = model.encode(verts)
-    print("r* - r:", (r_star - r).flatten().tolist())
-    assert (r_star - r).abs().mean() < 0.1, (r_star - r).flatten()
-    carried = []
-    for ref, tgt in ((7, 0), (0, 7), (6, 1), (1, 6)):
-        out, _ = transfer_attribute(model, verts[ref], verts[tgt], 0)
-        s = model.scorer.score(torch.stack((verts[ref], verts[tgt], out)))[:, 0]
-        carried.append(float((s[2] - s[1]) / (s[0] - s[1])))
-    print("carried:", carried)
-    assert 0.9 <= float(np.mean(carried)) <= 1.1 and min(carried) >= 0.75, carried

@@ -28,6 +28,25 @@ TINY = dict(
     residual_std=1.0,
 )
 """Overrides of the cpu-body preset that make it tiny."""
+QUICK = dict(
+    latent_dim=8,
+    batch_size=8,
+    pair_batch_size=4,
+    encoder_steps=0,
+    log_every=1,
+    eval_every=1000,
+    sample_every=0,
+    checkpoint_every=1000,
+    sample_count=1,
+    sweep_points=2,
+    generator_widths=(8, 8, 8, 8),
+    critic_widths=(8, 8, 8, 8),
+    mlp_widths=(32,),
+    coefficient_critic_widths=(32,),
+    calibrate=False,
+)
+"""Overrides for short-run tests of training options: small networks, no encoder, no
+calibration, every step logged."""
 
 
 def tiny_dataset(out: Path, attributes: tuple[str, ...] = ("weight", "height")):

@@ -17,25 +17,14 @@ from rank3dgan.models.basis import LinearBasis
 from rank3dgan.trained.config import TrainConfig
 from rank3dgan.training import TrainingError, read_checkpoint, train
 
+import tinymodels
+
 QUICK = dict(
+    tinymodels.QUICK,
     generator_output="decoder:4",
     decoder_basis_size=16,
     decoder_widths=(32,),
     decoder_steps=300,
-    latent_dim=8,
-    batch_size=8,
-    pair_batch_size=4,
-    encoder_steps=0,
-    log_every=1,
-    eval_every=1000,
-    sample_every=0,
-    checkpoint_every=1000,
-    sample_count=1,
-    sweep_points=2,
-    critic_widths=(8, 8, 8, 8),
-    mlp_widths=(32,),
-    coefficient_critic_widths=(32,),
-    calibrate=False,
 )
 
 

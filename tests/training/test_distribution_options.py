@@ -15,23 +15,9 @@ from rank3dgan.models.coefficient_critic import CoefficientCritic, minibatch_std
 from rank3dgan.trained.config import TrainConfig
 from rank3dgan.training import TrainingError, read_checkpoint, train
 
-QUICK = dict(
-    latent_dim=8,
-    batch_size=8,
-    pair_batch_size=4,
-    encoder_steps=0,
-    log_every=1,
-    eval_every=1000,
-    sample_every=0,
-    checkpoint_every=1000,
-    sample_count=1,
-    sweep_points=2,
-    generator_widths=(8, 8, 8, 8),
-    critic_widths=(8, 8, 8, 8),
-    mlp_widths=(32,),
-    coefficient_critic_widths=(32,),
-    calibrate=False,
-)
+import tinymodels
+
+QUICK = tinymodels.QUICK
 COEF = dict(coefficient_critic_weight=1.0, coefficient_critic_steps=2, minibatch_std=True)
 
 

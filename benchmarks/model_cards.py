@@ -74,6 +74,7 @@ def card(name: str, source: str, options: dict | None, report: dict) -> tuple[di
                 "transfer_mean": round(tr["mean"], 3),
                 "transfer_min": round(tr["min"], 3),
                 "edit_to_error": round(e["edit_to"]["mean_abs_error"], 3),
+                "edit_to_max_error": round(e["edit_to"]["max_abs_error"], 3),
                 "roundtrip_mm": round(e["roundtrip_mm"], 2),
                 "targets_met": {
                     "spearman_r": e["spearman_r"] >= EDIT_TARGETS["spearman_r"],

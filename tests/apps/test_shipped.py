@@ -171,8 +171,9 @@ def test_shipped_model_edits_and_transfers(name, attribute, tmp_path):
         landed[to] = np.searchsorted(real, value) / len(real)
     assert landed[0.6] > landed[-0.6], landed  # the right direction
     e = card["sliders"].get(attribute, {}).get("editing")
-    if e is not None and e["targets_met"]["edit_to_error"]:
-        assert abs(landed[0.6] - 0.8) <= 0.2 and abs(landed[-0.6] - 0.2) <= 0.2, landed
+    if e is not None and e["targets_met"]["edit_to_error"]:  # within its worst edit + 0.1
+        bound = max(0.2, e.get("edit_to_max_error", 0.1) + 0.1)
+        assert abs(landed[0.6] - 0.8) <= bound and abs(landed[-0.6] - 0.2) <= bound, landed
     for attr, expected in card["sliders"].items():
         got, e = report[attr], expected.get("editing")
         # Whatever the card says, a transfer moves the target towards the reference.

@@ -147,6 +147,19 @@ def test_quantile_calibration_puts_the_median_sample_at_the_asked_quantile():
     torch.testing.assert_close(scorer.level(torch.tensor([[0.25]])), torch.tensor([[-0.75]]))
 
 
+def test_unreached_knots_are_spread_so_every_slider_move_moves_g():
+    from rank3dgan.training.calibration import spread_unreached
+
+    row = np.array([-1, -1, -0.5, 0, 0.2, 1, 1, 1.0])
+    reached = np.array([0, 0, 1, 1, 1, 0, 0, 0], bool)
+    out = spread_unreached(row, reached)
+    np.testing.assert_allclose(out, [-1, -0.75, -0.5, 0, 0.2, 0.4667, 0.7333, 1], atol=1e-4)
+    np.testing.assert_allclose(spread_unreached(np.full(5, 1.0), np.zeros(5, bool)),
+                               np.linspace(-1, 1, 5))  # fmt: skip
+    tied = spread_unreached(np.array([-1, -0.5, -0.5, 0.5, 1.0]), np.ones(5, bool))
+    assert np.all(np.diff(tied) > 0)
+
+
 def test_crossing_of_a_known_curve():
     t = np.linspace(-1, 1, 21)
     assert crossing(t, 3 * t, 1.5, "low") == pytest.approx(0.5)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -28,6 +29,37 @@ def interp(x: Tensor, xp: Tensor, fp: Tensor) -> Tensor:
     x0, x1, f0, f1 = xp[k - 1], xp[k], fp[k - 1], fp[k]
     w = ((x - x0) / (x1 - x0).clamp_min(1e-12)).clamp(0, 1)
     return f0 + w * (f1 - f0)
+
+
+def crossing(t: np.ndarray, score: np.ndarray, level: float, side: str) -> float:
+    """Where a score curve, made non-decreasing by a running max, reaches ``level``.
+
+    Args:
+        t: increasing grid, shape (T,).
+        score: score at each grid point, shape (T,).
+        level: the score to reach.
+        side: "low" gives the first t with score >= level (t[0] when already above);
+            "high" gives the last t with score <= level (t[-1] when never above).
+
+    Returns:
+        t at the crossing, linearly interpolated between grid points.
+    """
+    s = np.maximum.accumulate(np.asarray(score, dtype=np.float64))
+    if side == "low":
+        if s[0] >= level:
+            return float(t[0])
+        if s[-1] < level:
+            return float(t[-1])
+    else:
+        if s[-1] <= level:
+            return float(t[-1])
+        if s[0] > level:
+            return float(t[0])
+    k = int(np.searchsorted(s, level, side="left" if side == "low" else "right"))
+    k = min(max(k, 1), len(t) - 1)
+    s0, s1 = s[k - 1], s[k]
+    w = 0.0 if s1 <= s0 else (level - s0) / (s1 - s0)
+    return float(t[k - 1] + np.clip(w, 0.0, 1.0) * (t[k] - t[k - 1]))
 
 
 def _extended(x: Tensor, xp: Tensor, fp: Tensor) -> Tensor:

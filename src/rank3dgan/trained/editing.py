@@ -14,8 +14,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from rank3dgan.trained.calibration import crossing
 from rank3dgan.trained.scorer import quantile_of_user
-from rank3dgan.training.calibration import crossing
 
 
 def fit_latent(model, verts: Tensor, z: Tensor, r_model: Tensor, steps: int) -> Tensor:

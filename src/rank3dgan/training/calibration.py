@@ -17,41 +17,10 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from rank3dgan.trained.calibration import SliderCalibration
+from rank3dgan.trained.calibration import SliderCalibration, crossing
 from rank3dgan.trained.scorer import AttributeScorer, quantile_of_user
 
 __all__ = ["SliderCalibration", "crossing", "fit_calibration", "fit_quantile_calibration"]
-
-
-def crossing(t: np.ndarray, score: np.ndarray, level: float, side: str) -> float:
-    """Where a score curve, made non-decreasing by a running max, reaches ``level``.
-
-    Args:
-        t: increasing grid, shape (T,).
-        score: score at each grid point, shape (T,).
-        level: the score to reach.
-        side: "low" gives the first t with score >= level (t[0] when already above);
-            "high" gives the last t with score <= level (t[-1] when never above).
-
-    Returns:
-        t at the crossing, linearly interpolated between grid points.
-    """
-    s = np.maximum.accumulate(np.asarray(score, dtype=np.float64))
-    if side == "low":
-        if s[0] >= level:
-            return float(t[0])
-        if s[-1] < level:
-            return float(t[-1])
-    else:
-        if s[-1] <= level:
-            return float(t[-1])
-        if s[0] > level:
-            return float(t[0])
-    k = int(np.searchsorted(s, level, side="left" if side == "low" else "right"))
-    k = min(max(k, 1), len(t) - 1)
-    s0, s1 = s[k - 1], s[k]
-    w = 0.0 if s1 <= s0 else (level - s0) / (s1 - s0)
-    return float(t[k - 1] + np.clip(w, 0.0, 1.0) * (t[k] - t[k - 1]))
 
 
 @torch.no_grad()
@@ -161,8 +130,10 @@ def fit_quantile_calibration(
             curve.append(float(scorer.score(meshes(z, r))[:, a].median()))
         levels = scorer.level(torch.from_numpy(np.repeat(q[:, None], num_attr, 1)))[:, a].numpy()
         run = np.maximum.accumulate(np.asarray(curve))
-        row = np.array([crossing(t, curve, float(x), "low") for x in levels])
-        row = np.maximum.accumulate(row)
+        row = spread_unreached(
+            np.array([crossing(t, curve, float(x), "low") for x in levels]),
+            (levels >= run[0]) & (levels <= run[-1]),
+        )
         model_knots.append(row)
         record["attributes"].append(
             {
@@ -176,3 +147,34 @@ def fit_quantile_calibration(
     cal = SliderCalibration(model[:, 0], model[:, -1], torch.tensor(u, dtype=torch.float32),
                             model, "quantile")  # fmt: skip
     return cal, record
+
+
+def spread_unreached(row: np.ndarray, reached: np.ndarray) -> np.ndarray:
+    """Knots of G's r with the unreached ones spread evenly to G's ends, strictly increasing.
+
+    Where G's median score never reaches a knot's target, :func:`crossing` clamps the knot to
+    -1 or +1, which would map a whole stretch of the slider onto one G(z, r). Those knots are
+    spread evenly between the last reached knot and the end instead (all of them, linearly
+    over [-1, 1], when none is reached), so every move of the slider moves G's r.
+
+    Args:
+        row: (U,) non-decreasing knots in [-1, 1].
+        reached: (U,) bool, whether each knot's target lies within G's score curve.
+
+    Returns:
+        (U,) strictly increasing knots in [-1, 1] (the last may pass 1 by U * 1e-6).
+    """
+    row = np.maximum.accumulate(np.asarray(row, dtype=np.float64))
+    n = len(row)
+    hit = np.flatnonzero(reached)
+    if len(hit) == 0:
+        return np.linspace(-1.0, 1.0, n)
+    first, last = hit[0], hit[-1]
+    if first > 0:  # knots below G's lowest median score: from -1 up to the first reached one
+        row[: first + 1] = np.linspace(-1.0, row[first], first + 1)
+    if last < n - 1:
+        row[last:] = np.linspace(row[last], 1.0, n - last)
+    row = np.maximum.accumulate(row)
+    for k in range(1, n):  # ties (a jump of the curve) broken by a hair, to stay invertible
+        row[k] = max(row[k], row[k - 1] + 1e-6)
+    return row

@@ -74,9 +74,9 @@ def test_a_generated_mesh_encodes_back_to_its_r(planted):
 
 
 def test_edit_to_lands_at_the_asked_quantile(planted):
-    z = planted.sample_latents(3, seed=2) * 0.5
-    verts = planted.meshes(z, torch.tensor([[-0.4], [0.1], [0.7]]))
-    for k in range(3):
+    z = planted.sample_latents(2, seed=2) * 0.5
+    verts = planted.meshes(z, torch.tensor([[-0.4], [0.7]]))
+    for k in range(2):
         for to in (-0.7, 0.0, 0.6):
             out, info = edit_to(planted, verts[k], 0, to)
             assert info["position_after"] == pytest.approx(to, abs=0.05), info

@@ -48,11 +48,20 @@ def test_edit_to_a_value_writes_one_mesh(tiny_checkpoint, tiny_model, real_meshe
     path = tmp_path / "heavier.ply"
     result = edit(tiny_checkpoint, real_meshes[0], path, attribute="weight", to=0.8)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["heavier.ply"]
+    # The written mesh is G(z*, r) at the r the search applied and reported ...
     z, r = _encode(tiny_model, real_meshes[0])
-    r[0, 0] = 0.8
-    expected = tiny_model.model.meshes(z, r).numpy()[0]
+    r[0, 0] = result.info["r_applied"]
+    model = tiny_model.model
+    expected = model.meshes(z, r).numpy()[0]
     assert np.array_equal(read_mesh(path)[0].astype(np.float32), expected)
     assert np.array_equal(result.verts[0], expected)
+    # ... and its measured position is the one reported: the asked one where G reaches it,
+    # else the nearest G makes (its r at the end of G's range).
+    assert model.on_quantile_scale
+    after = float(model.scorer.position(torch.from_numpy(expected)[None])[0, 0])
+    assert after == pytest.approx(result.info["position_after"], abs=1e-5)
+    g_r = float(model.calibration.to_model(torch.tensor([[result.info["r_applied"], 0.0]]))[0, 0])
+    assert abs(after - 0.8) < 0.05 or abs(g_r) > 0.999, (after, g_r)
     folder = edit(
         tiny_checkpoint, real_meshes[0], tmp_path / "dir", attribute="height", to=-0.2, size=64
     )
@@ -71,10 +80,19 @@ def test_transfer_applies_the_reference_value_to_the_target(
     result = transfer(tiny_checkpoint, heavy, light, out, attribute="weight")
     _, r_ref = _encode(tiny_model, heavy)
     z_t, r_t = _encode(tiny_model, light)
-    r_t[0, 0] = r_ref[0, 0].clamp(-1, 1)
-    expected = tiny_model.model.meshes(z_t, r_t).numpy()[0]
+    r_t[0, 0] = result.info["r_applied"]
+    model = tiny_model.model
+    expected = model.meshes(z_t, r_t).numpy()[0]
     assert np.array_equal(read_mesh(out)[0].astype(np.float32), expected)
     assert result.info["r_reference"] == pytest.approx(float(r_ref[0, 0]))
+    # The output scores as the reference does, or is as far as G goes towards it.
+    info = result.info
+    g_r = float(model.calibration.to_model(torch.tensor([[info["r_applied"], 0.0]]))[0, 0])
+    reached = abs(info["position_output"] - info["position_reference"]) < 0.05
+    assert reached or abs(g_r) > 0.999, info
+    assert abs(info["position_output"] - info["position_reference"]) <= abs(
+        info["position_target"] - info["position_reference"]
+    )
     # A GLB written by the tools is a valid input again.
     edit(tiny_checkpoint, out, tmp_path / "again.obj", attribute="weight", to=0.0)
 

@@ -31,16 +31,7 @@ def fit_latent(model, verts: Tensor, z: Tensor, r_model: Tensor, steps: int) -> 
     Returns:
         z (B, latent_dim).
     """
-    z = z.clone().requires_grad_(True)
-    opt = torch.optim.Adam([z], lr=0.05)
-    with torch.enable_grad():
-        for _ in range(steps):
-            mesh = model.generator_meshes(z, r_model)
-            loss = ((mesh - verts) ** 2).sum(-1).mean() + 1e-6 * (z**2).mean()
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-    return z.detach()
+    return model._refine(verts, z, r_model, steps, fit_r=False)[0]
 
 
 @torch.no_grad()

@@ -219,10 +219,13 @@ class TrainedModel:
             z, r = self._refine(verts, z, r, steps)
         return z, (r if self.calibration is None else self.calibration.to_user(r))
 
-    def _refine(self, verts: Tensor, z: Tensor, r: Tensor, steps: int) -> tuple[Tensor, Tensor]:
-        """Adam on (z, r) (G's own r) for ||G(z, r) - verts||^2, G frozen."""
-        z, r = z.clone().requires_grad_(True), r.clone().requires_grad_(True)
-        opt = torch.optim.Adam([z, r], lr=0.05)
+    def _refine(
+        self, verts: Tensor, z: Tensor, r: Tensor, steps: int, fit_r: bool = True
+    ) -> tuple[Tensor, Tensor]:
+        """Adam on (z, r) (G's own r) for ||G(z, r) - verts||^2, G frozen; on z alone, with
+        r held, when not ``fit_r``."""
+        z, r = z.clone().requires_grad_(True), r.clone().requires_grad_(fit_r)
+        opt = torch.optim.Adam([z, r] if fit_r else [z], lr=0.05)
         with torch.enable_grad():
             for _ in range(steps):
                 mesh = self.generator_meshes(z, r)

@@ -63,6 +63,13 @@ def test_train_writes_a_checkpoint_that_loads_and_generates(trained, tmp_path):
     assert len(files) == 3 and (out / "latents.json").is_file()
     mesh = trimesh.load(files[0], process=False)
     assert mesh.vertices.shape == first[0][0].shape or kind != "linear"
+    # The run directory itself stands for its checkpoint-last.pt, as a GAN run's does.
+    from_dir = load_baseline(run).mesh_list(z, 0.5)
+    assert all(np.array_equal(v, v2) for (v, _), (v2, _) in zip(first, from_dir))
+    out_dir = tmp_path / "gen-dir"
+    argv[2] = str(run)
+    assert main([*argv, "--out", str(out_dir), "--size", "48"]) == 0
+    assert len(sorted(out_dir.glob("*.obj"))) == 3
 
 
 def test_evaluate_reports_control_and_nearest_real(trained, lite_data, capsys):

@@ -185,3 +185,36 @@ def test_the_quantile_loss_puts_g_at_the_asked_quantiles(lite, tmp_path):
     assert error[5.0] < 0.5 * error[0.0], error
     log = (tmp_path / "q5.0" / "log.jsonl").read_text()
     assert any("loss/quantile" in line for line in log.splitlines())
+
+
+@pytest.mark.parametrize("start", ["marginals", "mixture:2"])
+def test_latent_start_is_fitted_to_the_training_coefficients_and_resumes(lite, tmp_path, start):
+    """After one step G's start is the fit to the real coefficients (not the unfitted default),
+    it travels in the checkpoint, and a resumed run keeps it."""
+    from rank3dgan.data import load_dataset
+    from rank3dgan.models.latent_start import LatentStart
+    from rank3dgan.trained import load_checkpoint
+
+    overrides = dict(QUICK, latent_skip=True, latent_dim=48, latent_start=start)
+    run = tmp_path / "run"
+    train("cpu-body", lite, run, steps=1, overrides=overrides)
+    model = load_checkpoint(run / "checkpoint-last.pt", calibrated=False)
+    G = model.generator
+    assert G.config.latent_start == start and G.start.kind == start.split(":")[0]
+    dataset = load_dataset(lite)
+    verts = torch.as_tensor(dataset.verts[dataset.mesh_split == 0], dtype=torch.float32)
+    basis = read_checkpoint(run / "checkpoint-last.pt")["basis"]
+    from rank3dgan.models.basis import LinearBasis
+
+    coefficients = LinearBasis.from_state(basis).coefficients(verts)
+    expected = LatentStart(start, 35).fit(coefficients, seed=0)
+    for name, value in expected.state_dict().items():
+        torch.testing.assert_close(G.start.state_dict()[name], value, atol=1e-4, rtol=1e-4)
+    train("cpu-body", lite, run, steps=2, overrides=overrides, resume=True)
+    resumed = load_checkpoint(run / "checkpoint-last.pt", calibrated=False).generator
+    for name, value in expected.state_dict().items():
+        torch.testing.assert_close(resumed.start.state_dict()[name], value, atol=1e-4, rtol=1e-4)
+    with pytest.raises(TrainingError, match="needs --set latent_skip=true"):
+        TrainConfig(generator_output="basis:8", latent_start="marginals")
+    with pytest.raises(TrainingError, match="mixture:N"):
+        TrainConfig(generator_output="basis:8", latent_skip=True, latent_start="mix")

@@ -129,8 +129,9 @@ def load_model(path: str | os.PathLike, device: str = "cpu") -> LoadedModel:
     """
     from rank3dgan.baselines import is_baseline, load_baseline
     from rank3dgan.trained import load_checkpoint
+    from rank3dgan.trained.checkpoint import checkpoint_file
 
-    path = Path(path)
+    path = checkpoint_file(path)
     if not path.is_file():
         model = load_checkpoint(path, device)  # raises the checkpoint layer's message
     digest = file_sha256(path)

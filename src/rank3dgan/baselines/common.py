@@ -28,6 +28,7 @@ from torch import Tensor
 
 from rank3dgan.atomic import atomic_path
 from rank3dgan.models.latents import draw_latents
+from rank3dgan.trained.checkpoint import checkpoint_file
 
 FORMAT = "rank3dgan-baseline"
 VERSION = 1
@@ -66,7 +67,7 @@ def save_baseline(
 def peek_format(path: str | os.PathLike) -> str | None:
     """The ``format`` field of a checkpoint file, or None when it is not a readable dict."""
     try:
-        ckpt = torch.load(Path(path), map_location="cpu", weights_only=True)
+        ckpt = torch.load(checkpoint_file(path), map_location="cpu", weights_only=True)
     except Exception:  # noqa: BLE001 - any unreadable file is "not ours"
         return None
     return ckpt.get("format") if isinstance(ckpt, dict) else None
@@ -78,7 +79,7 @@ def read_baseline(path: str | os.PathLike) -> dict[str, Any]:
     Raises:
         BaselineError: missing, unreadable, not a baseline checkpoint, or of a newer version.
     """
-    path = Path(path)
+    path = checkpoint_file(path)
     if not path.is_file():
         raise BaselineError(f"{path}: no such checkpoint; give the file `baseline train` wrote")
     try:

@@ -19,6 +19,7 @@ from rank3dgan.geometry.torch_ops import sample_charts
 from rank3dgan.models.autoencoder import CoefficientAutoencoder
 from rank3dgan.models.config import GeneratorConfig
 from rank3dgan.models.generator import GeneratorOutput, checked_inputs
+from rank3dgan.models.latent_start import LatentStart, parse_start
 
 
 @dataclass
@@ -122,6 +123,8 @@ class BasisGenerator(nn.Module):
             must be affine ("dataset" or "residual").
         autoencoder: the trained coefficient autoencoder when ``code_size`` > 0 (None: an
             untrained one of the configured shape, for loading a checkpoint's state dict).
+        start: the fitted start of ``latent_skip`` (``config.latent_start``; None: an unfitted
+            one, for loading a checkpoint's state dict, whose buffers hold the fit).
     """
 
     def __init__(
@@ -131,6 +134,7 @@ class BasisGenerator(nn.Module):
         sampling: Tensor,
         normalize,
         autoencoder: CoefficientAutoencoder | None = None,
+        start: LatentStart | None = None,
     ):
         super().__init__()
         if basis.size != config.basis_size:
@@ -155,6 +159,15 @@ class BasisGenerator(nn.Module):
             width = w
         layers.append(nn.Linear(width, config.code_size or basis.size))
         self.mlp = nn.Sequential(*layers)
+        self.start: LatentStart | None = None
+        if config.latent_skip:
+            m = min(config.latent_dim, config.code_size or basis.size)
+            self.start = start if start is not None else LatentStart(config.latent_start, m)
+            if (self.start.kind, self.start.size) != (parse_start(config.latent_start)[0], m):
+                raise ValueError(
+                    f"start {self.start.kind} of {self.start.size} entries, config "
+                    f"{config.latent_start} of {m}"
+                )
         n = config.chart_size
         with torch.no_grad():
             mean_chart = normalize(sample_charts(sampling, basis.mean[None].to(sampling), n))
@@ -179,9 +192,9 @@ class BasisGenerator(nn.Module):
         critic reads; ``forward(z, r).coefficients`` is the same tensor)."""
         r = checked_inputs(self.config, z, r)
         c = self.mlp(torch.cat((z, r), dim=1))  # (B, K), or (B, D) codes with a decoder
-        if self.config.latent_skip:  # G starts as N(0, I) on the leading coefficients / codes
-            m = min(z.shape[1], c.shape[1])
-            c = torch.cat((c[:, :m] + z[:, :m], c[:, m:]), dim=1)
+        if self.start is not None:  # G starts as the fitted start on the leading entries
+            m = self.start.size
+            c = torch.cat((c[:, :m] + self.start(z), c[:, m:]), dim=1)
         return c if self.decoder is None else self.decoder.decode(c)
 
     def train(self, mode: bool = True):

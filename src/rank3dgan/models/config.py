@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from rank3dgan.models.latent_start import parse_start, spare_latents
+
 
 @dataclass(frozen=True)
 class GeneratorConfig:
@@ -54,6 +56,9 @@ class GeneratorConfig:
     m coefficients, so G starts as the Gaussian on the leading whitened coefficients (the
     data's own mean and covariance there) and the GAN learns the rest (with a decoder: on
     its standardised codes)."""
+    latent_start: str = "gaussian"
+    """With ``latent_skip``: the fixed map of z the MLP's output is added to, "gaussian",
+    "marginals" or "mixture:N" (:mod:`rank3dgan.models.latent_start`)."""
     code_size: int = 0
     """Basis output: D > 0 makes the MLP emit a D-dimensional code that a frozen decoder,
     trained on the real meshes first, maps to the basis coefficients (0: G emits the
@@ -76,6 +81,15 @@ class GeneratorConfig:
             )
         if self.latent_skip and self.output != "basis":
             raise ValueError(f"latent_skip needs basis output, got output {self.output!r}")
+        if parse_start(self.latent_start)[0] != "gaussian":
+            if not self.latent_skip:
+                raise ValueError(f"latent_start {self.latent_start!r} needs latent_skip")
+            m = min(self.latent_dim, self.code_size or self.basis_size)
+            if self.latent_dim < m + spare_latents(self.latent_start):
+                raise ValueError(
+                    f"latent_start {self.latent_start!r} reads z[:, {m}] as its selector; "
+                    f"latent_dim must be > {m}, got {self.latent_dim}"
+                )
         if self.chart_kind not in ("sphere", "disk"):
             raise ValueError(f"chart_kind must be 'sphere' or 'disk', got {self.chart_kind!r}")
         if self.projection not in ("max", "mean"):

@@ -23,6 +23,13 @@ VERSION = 1
 LAST = "checkpoint-last.pt"
 
 
+def checkpoint_file(path: str | os.PathLike) -> Path:
+    """``path`` itself, or ``path/checkpoint-last.pt`` when ``path`` is a run directory that
+    holds one (so a run directory works wherever a checkpoint file is asked for)."""
+    path = Path(path)
+    return path / LAST if path.is_dir() and (path / LAST).is_file() else path
+
+
 def save_checkpoint(state: dict[str, Any], path: str | os.PathLike) -> Path:
     """Write a checkpoint atomically: an interrupted save leaves the previous file intact."""
     path = Path(path)
@@ -38,7 +45,7 @@ def read_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu")
     Raises:
         TrainingError: the file is missing, unreadable or not a rank3dgan checkpoint.
     """
-    path = Path(path)
+    path = checkpoint_file(path)
     if not path.is_file():
         raise TrainingError(f"{path}: no checkpoint there (train with `rank3dgan train` first)")
     try:

@@ -15,6 +15,7 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
+from rank3dgan.models.latent_start import parse_start
 from rank3dgan.models.config import CriticConfig, GeneratorConfig, ModelConfig, model_config
 
 
@@ -63,6 +64,12 @@ class TrainConfig:
     """Basis generator: coefficients = z[:m] + MLP(z, r) with m = min(latent_dim, K), so G
     starts as the Gaussian on the leading whitened coefficients (the data's mean and
     covariance there) and the GAN learns the rest."""
+    latent_start: str = "gaussian"
+    """With ``latent_skip``, what G starts as (the fixed map of z the MLP's output is added
+    to; :mod:`rank3dgan.models.latent_start`): "gaussian" (z itself: the data's mean and
+    covariance), "marginals" (each coefficient through the real data's quantile function:
+    bounded, the data's marginal shapes) or "mixture:N" (a Gaussian mixture of N components
+    fitted to the real coefficients; z[:, m] picks the component)."""
     calibrate: bool = False
     """Map the user's r in [-1, 1] onto the range of r where the median rank score of G(z, r)
     lies between the real training meshes' 2nd and 98th percentile scores (fitted after the
@@ -259,6 +266,15 @@ class TrainConfig:
                 "coefficient_rank_weight needs the coefficient critic "
                 "(coefficient_critic_weight > 0)"
             )
+        try:
+            parse_start(self.latent_start)
+        except ValueError as exc:
+            raise TrainingError(str(exc)) from None
+        if self.latent_start != "gaussian" and not self.latent_skip:
+            raise TrainingError(
+                f"latent_start={self.latent_start} is what latent_skip adds to; it needs "
+                "--set latent_skip=true"
+            )
         if self.coefficient_critic_input not in ("whitened", "metric", "code"):
             raise TrainingError(
                 "coefficient_critic_input must be 'whitened', 'metric' or 'code', got "
@@ -341,6 +357,7 @@ class TrainConfig:
                 basis_size=self.basis_size or 64,
                 mlp_widths=tuple(self.mlp_widths),
                 latent_skip=self.latent_skip,
+                latent_start=self.latent_start,
                 code_size=self.code_size,
                 decoder_widths=tuple(self.decoder_widths),
             )

@@ -21,6 +21,7 @@ from rank3dgan.geometry.torch_ops import lift_charts, sample_charts, to_torch_sp
 from rank3dgan.models import Critic, Encoder, Generator, LandmarkStructure
 from rank3dgan.models.autoencoder import CoefficientAutoencoder
 from rank3dgan.models.basis import BasisGenerator, LinearBasis
+from rank3dgan.models.latent_start import LatentStart
 from rank3dgan.models.config import ModelConfig
 from rank3dgan.models.latents import draw_latents
 from rank3dgan.trained.calibration import SliderCalibration
@@ -42,6 +43,7 @@ def build_networks(
     basis: LinearBasis | None = None,
     sampling: Tensor | None = None,
     autoencoder: CoefficientAutoencoder | None = None,
+    start: LatentStart | None = None,
 ) -> tuple[Generator | BasisGenerator, Critic, Encoder]:
     """G, D and E of a run, on ``device`` (G's landmark layer gets the chart structure).
 
@@ -50,6 +52,8 @@ def build_networks(
         sampling: W, sparse (K n^2, V), needed when G's output is "basis".
         autoencoder: the trained decoder of a basis G with a code (None: an untrained one,
             whose weights a checkpoint's state dict then replaces).
+        start: the fitted start of a basis G with ``latent_skip`` (None: an unfitted one,
+            whose buffers a checkpoint's state dict then replaces).
     """
     g_cfg = model_config.generator
     critic = Critic(model_config.critic).to(device)
@@ -59,7 +63,7 @@ def build_networks(
             raise TrainingError("a basis generator needs the training set's basis and W")
         norm = normalizer.to(sampling.device)
         generator = BasisGenerator(
-            g_cfg, basis, sampling, lambda c: norm.normalize(c)[0], autoencoder
+            g_cfg, basis, sampling, lambda c: norm.normalize(c)[0], autoencoder, start
         )
         return generator.to(device), critic, encoder
     landmarks = None

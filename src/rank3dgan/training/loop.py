@@ -43,6 +43,7 @@ from rank3dgan.trained.config import (
     model_config_from_dict,
 )
 from rank3dgan.trained.model import build_networks
+from rank3dgan.training.start import fit_latent_start
 from rank3dgan.trained.scorer import AttributeScorer
 from rank3dgan.training import distributed
 from rank3dgan.training.config import get_preset
@@ -242,6 +243,7 @@ def train(
     autoencoder, decoder_fit = None, state.get("decoder_fit") if state is not None else None
     if config.code_size and state is None:  # on resume G's state dict holds the decoder
         autoencoder, decoder_fit = train_decoder(config, basis, data, dev, proc.main)
+    start = fit_latent_start(config, basis, data, autoencoder) if state is None else None
     calibration = calibration_record = scorer = None
     if state is not None and state.get("calibration") is not None:
         calibration = SliderCalibration.from_state(state["calibration"])
@@ -253,7 +255,7 @@ def train(
     torch.manual_seed(config.seed)  # same initial weights in every process
     model_cfg = model_config_from_dict(resolved["model_config"])
     G, D, E = build_networks(
-        model_cfg, dataset.structure, normalizer, dev, basis, data.sampling, autoencoder
+        model_cfg, dataset.structure, normalizer, dev, basis, data.sampling, autoencoder, start
     )
     G_ema = copy.deepcopy(G).eval().requires_grad_(False)
     opt_g = torch.optim.Adam(G.parameters(), lr=config.lr_generator, betas=config.betas)

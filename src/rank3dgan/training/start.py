@@ -1,0 +1,39 @@
+"""Fit G's latent start (``latent_start``) on the training meshes before the GAN."""
+
+from __future__ import annotations
+
+import torch
+
+from rank3dgan.models.autoencoder import CoefficientAutoencoder
+from rank3dgan.models.basis import LinearBasis
+from rank3dgan.models.latent_start import LatentStart
+from rank3dgan.trained.config import TrainConfig, TrainingError
+from rank3dgan.training.data import ChartData
+
+
+def fit_latent_start(
+    config: TrainConfig,
+    basis: LinearBasis,
+    data: ChartData,
+    autoencoder: CoefficientAutoencoder | None = None,
+) -> LatentStart | None:
+    """The start fitted to the training meshes' leading whitened coefficients (their codes,
+    with a decoder); None without ``latent_skip``.
+
+    Every process fits the same start (same data, same seed), so no broadcast is needed.
+
+    Raises:
+        TrainingError: too few training meshes for the start.
+    """
+    if not config.latent_skip or basis is None:
+        return None
+    with torch.no_grad():
+        values = basis.coefficients(data.verts[data.train_meshes].cpu())  # (N, K)
+        if autoencoder is not None:
+            device = next(autoencoder.parameters()).device
+            values = autoencoder.encode(values.to(device)).cpu()  # (N, D)
+    m = min(config.latent_dim, values.shape[1])
+    try:
+        return LatentStart(config.latent_start, m).fit(values[:, :m], seed=config.seed)
+    except ValueError as exc:
+        raise TrainingError(f"{data.dataset.path}: {exc}") from None

@@ -1,0 +1,123 @@
+"""G's latent start: the fast maps against slow, obviously-correct versions, and fits that
+reproduce the distribution they were fitted to."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from rank3dgan.models.config import GeneratorConfig
+from rank3dgan.models.latent_start import (
+    LatentStart,
+    marginal_map,
+    mixture_map,
+    parse_start,
+)
+
+
+def _phi(x: float) -> float:
+    return 0.5 * (1 + math.erf(x / math.sqrt(2)))
+
+
+def test_marginal_map_is_the_quantile_function_between_levels():
+    torch.manual_seed(0)
+    quantiles = torch.sort(torch.randn(9, 3) * 2, dim=0).values  # (L, m), increasing columns
+    z = torch.randn(20, 3) * 1.5
+    fast = marginal_map(z, quantiles)
+    levels = np.linspace(0, 1, 9)
+    for b in range(20):
+        for k in range(3):
+            slow = np.interp(_phi(float(z[b, k])), levels, quantiles[:, k].numpy())
+            assert abs(float(fast[b, k]) - slow) < 1e-5
+    # Monotone in z and inside the quantiles' range, however far z goes.
+    far = marginal_map(torch.tensor([[-40.0, 0.0, 40.0]]), quantiles)
+    assert float(far[0, 0]) >= float(quantiles[0, 0]) - 1e-6
+    assert float(far[0, 2]) <= float(quantiles[-1, 2]) + 1e-6
+    z.requires_grad_(True)
+    marginal_map(z, quantiles).sum().backward()
+    assert bool((z.grad >= 0).all()) and float(z.grad.abs().sum()) > 0
+
+
+def test_mixture_map_picks_the_component_by_the_selector():
+    torch.manual_seed(1)
+    cumulative = torch.tensor([0.2, 0.7, 1.0])
+    means = torch.randn(3, 2) * 5
+    chol = torch.tril(torch.randn(3, 2, 2))
+    z, sel = torch.randn(30, 2), torch.randn(30) * 2
+    fast = mixture_map(z, sel, cumulative, means, chol)
+    for b in range(30):
+        u = _phi(float(sel[b]))
+        j = 0 if u < 0.2 else 1 if u < 0.7 else 2
+        slow = means[j] + chol[j] @ z[b]
+        torch.testing.assert_close(fast[b], slow, atol=1e-5, rtol=0)
+
+
+def test_marginals_fit_reproduces_a_skewed_bounded_distribution():
+    gen = torch.Generator().manual_seed(2)
+    values = torch.cat(
+        (
+            torch.rand(4000, 1, generator=gen) * 3 - 1,  # uniform on [-1, 2]
+            torch.randn(4000, 1, generator=gen).exp(),
+        ),
+        dim=1,
+    )  # log-normal
+    start = LatentStart("marginals", 2).fit(values)
+    out = start(torch.randn(20000, 3, generator=gen))
+    for k in range(2):
+        for q in (0.05, 0.25, 0.5, 0.75, 0.95):
+            real_q = float(torch.quantile(values[:, k], q))
+            assert abs(float(torch.quantile(out[:, k], q)) - real_q) < 0.05 * (1 + abs(real_q))
+    assert float(out[:, 0].min()) >= float(values[:, 0].min()) - 1e-6  # never past the data
+    assert float(out[:, 0].max()) <= float(values[:, 0].max()) + 1e-6
+
+
+def test_mixture_fit_reproduces_two_clusters_and_their_weights():
+    gen = torch.Generator().manual_seed(3)
+    a = torch.randn(3000, 2, generator=gen) * 0.1 + torch.tensor([3.0, 0.0])
+    b = torch.randn(1000, 2, generator=gen) * 0.1 - torch.tensor([3.0, 0.0])
+    start = LatentStart("mixture:2", 2).fit(torch.cat((a, b)))
+    out = start(torch.randn(20000, 3, generator=gen))
+    right = out[:, 0] > 0
+    assert abs(float(right.float().mean()) - 0.75) < 0.02
+    torch.testing.assert_close(out[right].mean(0), torch.tensor([3.0, 0.0]), atol=0.02, rtol=0)
+    assert abs(float(out[right].std(0)[1]) - 0.1) < 0.01
+    # Nothing lands between the clusters: the Gaussian start would put a third of it there.
+    assert float((out[:, 0].abs() < 2).float().mean()) < 0.001
+
+
+def test_unfitted_start_loads_a_fitted_one_from_its_state_dict():
+    fitted = LatentStart("mixture:3", 4).fit(torch.randn(100, 4) * 3 + 1)
+    fresh = LatentStart("mixture:3", 4)
+    fresh.load_state_dict(fitted.state_dict())
+    z = torch.randn(16, 5)
+    torch.testing.assert_close(fresh(z), fitted(z))
+    assert LatentStart("gaussian", 4).state_dict() == {}  # old checkpoints load unchanged
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("normal", "gaussian, marginals or mixture"),
+        ("mixture", "gaussian, marginals"),
+        ("mixture:0", "N >= 1"),
+        ("mixture:x", "N >= 1"),
+        ("marginals:3", "gaussian, marginals"),
+    ],
+)
+def test_bad_start_names_are_refused(text, message):
+    with pytest.raises(ValueError, match=message):
+        parse_start(text)
+
+
+def test_config_refuses_a_start_it_cannot_serve():
+    base = dict(num_charts=1, chart_size=16, widths=(16, 8, 4), output="basis", basis_size=8)
+    with pytest.raises(ValueError, match="needs latent_skip"):
+        GeneratorConfig(**base, latent_start="marginals")
+    with pytest.raises(ValueError, match="selector"):
+        GeneratorConfig(**base, latent_dim=8, latent_skip=True, latent_start="mixture:2")
+    GeneratorConfig(**base, latent_dim=9, latent_skip=True, latent_start="mixture:2")
+    with pytest.raises(ValueError, match="too few|at least"):
+        LatentStart("mixture:10", 2).fit(torch.randn(5, 2))

@@ -88,7 +88,8 @@ def mixture_map(z: Tensor, selector: Tensor, cumulative: Tensor, means: Tensor,
 
     Args:
         z: (B, m) standard normal, the draw within the component.
-        selector: (B,) standard normal, the component: j with cumulative[j-1] <= Phi < cumulative[j].
+        selector: (B,) standard normal; the component is the j with
+            cumulative[j-1] <= Phi(selector) < cumulative[j].
         cumulative: (N,) cumulative component weights (the last is 1).
         means: (N, m).
         cholesky: (N, m, m) lower Cholesky factors of the component covariances.

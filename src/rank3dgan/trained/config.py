@@ -15,8 +15,8 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-from rank3dgan.models.latent_start import parse_start
 from rank3dgan.models.config import CriticConfig, GeneratorConfig, ModelConfig, model_config
+from rank3dgan.models.latent_start import parse_start
 
 
 class TrainingError(ValueError):

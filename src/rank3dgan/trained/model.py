@@ -21,8 +21,8 @@ from rank3dgan.geometry.torch_ops import lift_charts, sample_charts, to_torch_sp
 from rank3dgan.models import Critic, Encoder, Generator, LandmarkStructure
 from rank3dgan.models.autoencoder import CoefficientAutoencoder
 from rank3dgan.models.basis import BasisGenerator, LinearBasis
-from rank3dgan.models.latent_start import LatentStart
 from rank3dgan.models.config import ModelConfig
+from rank3dgan.models.latent_start import LatentStart
 from rank3dgan.models.latents import draw_latents
 from rank3dgan.trained.calibration import SliderCalibration
 from rank3dgan.trained.checkpoint import read_checkpoint

@@ -43,7 +43,6 @@ from rank3dgan.trained.config import (
     model_config_from_dict,
 )
 from rank3dgan.trained.model import build_networks
-from rank3dgan.training.start import fit_latent_start
 from rank3dgan.trained.scorer import AttributeScorer
 from rank3dgan.training import distributed
 from rank3dgan.training.config import get_preset
@@ -58,6 +57,7 @@ from rank3dgan.training.resume import (  # noqa: F401  (check_resumable: old imp
     truncate_log,
 )
 from rank3dgan.training.slider import dataset_scorer, fit_slider, real_rank_scores
+from rank3dgan.training.start import fit_latent_start
 from rank3dgan.training.steps import (
     StepContext,
     chart_critic_step,

@@ -75,6 +75,11 @@ _BODY_CPU = dict(
     # penalty keeps r from moving the mesh more than the ranking needs. At step 600 of the
     # same seed: COV 0.54, 1-NNA 0.58, volume +1.0 SD, height leakage 0.07.
     latent_skip=True,
+    # Round five (benchmarks/results/diversity.md): G starts at each whitened coefficient's own
+    # real distribution instead of the Gaussian, whose tails leave anny's bounded phenotypes.
+    # lite3000, 1,200 steps, same seed: random samples 1.76x -> 1.41x from real, COV / 1-NNA
+    # 0.51 / 0.59 -> 0.59 / 0.55, held-out rank accuracy 0.85 -> 1.00.
+    latent_start="marginals",
     coefficient_critic_weight=1.0,
     coefficient_critic_steps=5,
     coefficient_critic_input="metric",

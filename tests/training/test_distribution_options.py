@@ -214,7 +214,9 @@ def test_latent_start_is_fitted_to_the_training_coefficients_and_resumes(lite, t
     resumed = load_checkpoint(run / "checkpoint-last.pt", calibrated=False).generator
     for name, value in expected.state_dict().items():
         torch.testing.assert_close(resumed.start.state_dict()[name], value, atol=1e-4, rtol=1e-4)
-    with pytest.raises(TrainingError, match="needs --set latent_skip=true"):
-        TrainConfig(generator_output="basis:8", latent_start="marginals")
+    # Without the skip there is no start: the field is not used (a preset's start does not
+    # stop `--set latent_skip=false`).
+    plain = TrainConfig(generator_output="basis:8", latent_start="marginals")
+    assert plain.model(1, 64, "disk", 1).generator.latent_start == "gaussian"
     with pytest.raises(TrainingError, match="mixture:N"):
         TrainConfig(generator_output="basis:8", latent_skip=True, latent_start="mix")

@@ -69,7 +69,8 @@ class TrainConfig:
     to; :mod:`rank3dgan.models.latent_start`): "gaussian" (z itself: the data's mean and
     covariance), "marginals" (each coefficient through the real data's quantile function:
     bounded, the data's marginal shapes) or "mixture:N" (a Gaussian mixture of N components
-    fitted to the real coefficients; z[:, m] picks the component)."""
+    fitted to the real coefficients; z[:, m] picks the component). Without latent_skip there
+    is no start, and this field is not used."""
     calibrate: bool = False
     """Map the user's r in [-1, 1] onto the range of r where the median rank score of G(z, r)
     lies between the real training meshes' 2nd and 98th percentile scores (fitted after the
@@ -270,11 +271,6 @@ class TrainConfig:
             parse_start(self.latent_start)
         except ValueError as exc:
             raise TrainingError(str(exc)) from None
-        if self.latent_start != "gaussian" and not self.latent_skip:
-            raise TrainingError(
-                f"latent_start={self.latent_start} is what latent_skip adds to; it needs "
-                "--set latent_skip=true"
-            )
         if self.coefficient_critic_input not in ("whitened", "metric", "code"):
             raise TrainingError(
                 "coefficient_critic_input must be 'whitened', 'metric' or 'code', got "
@@ -357,7 +353,7 @@ class TrainConfig:
                 basis_size=self.basis_size or 64,
                 mlp_widths=tuple(self.mlp_widths),
                 latent_skip=self.latent_skip,
-                latent_start=self.latent_start,
+                latent_start=self.latent_start if self.latent_skip else "gaussian",
                 code_size=self.code_size,
                 decoder_widths=tuple(self.decoder_widths),
             )

@@ -102,6 +102,7 @@ _BODY_CPU = dict(
 )
 COEFFICIENT_OPTIONS_OFF = dict(
     latent_skip=False,
+    latent_start="gaussian",
     quantile_weight=0.0,
     coefficient_critic_weight=0.0,
     coefficient_rank_weight=0.0,

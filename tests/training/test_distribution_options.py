@@ -144,7 +144,7 @@ def test_latent_skip_starts_g_as_the_gaussian_on_the_coefficients(lite, tmp_path
 
     spread = {}
     for skip in (False, True):
-        overrides = dict(QUICK, latent_skip=skip, latent_dim=48)
+        overrides = dict(QUICK, latent_skip=skip, latent_dim=48, latent_start="gaussian")
         run = tmp_path / f"skip{skip}"
         train("cpu-body", lite, run, steps=1, overrides=overrides)
         model = load_checkpoint(run / "checkpoint-last.pt", calibrated=False)

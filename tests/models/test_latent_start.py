@@ -88,6 +88,28 @@ def test_mixture_fit_reproduces_two_clusters_and_their_weights():
     assert float((out[:, 0].abs() < 2).float().mean()) < 0.001
 
 
+@pytest.mark.parametrize("kind", ["conditional", "conditional:3"])
+def test_conditional_start_recovers_the_line_and_the_spread_around_it(kind):
+    """Planted: coefficients = a + u B + noise with u the attributes' quantile positions; the
+    fit recovers a and B, and at r the start is centred on a + ((r + 1) / 2) B with the
+    noise's spread, whatever z is."""
+    gen = torch.Generator().manual_seed(4)
+    u = torch.rand(5000, 2, generator=gen)
+    a, slope = torch.tensor([1.0, -2.0, 0.5]), torch.tensor([[3.0, 0.0, 1.0], [0.0, -4.0, 2.0]])
+    noise = (torch.rand(5000, 3, generator=gen) - 0.5) * 0.2  # uniform, std 0.058
+    start = LatentStart(kind, 3, attributes=2).fit(a + u @ slope + noise, positions=u)
+    torch.testing.assert_close(start.intercept, a, atol=0.01, rtol=0)
+    torch.testing.assert_close(start.slope, slope, atol=0.01, rtol=0)
+    for r in ([-1.0, -1.0], [1.0, -0.5], [0.2, 0.9]):
+        rr = torch.tensor(r).expand(4000, 2)
+        out = start(torch.randn(4000, 4, generator=gen), rr)
+        centre = a + ((torch.tensor(r) + 1) / 2) @ slope
+        torch.testing.assert_close(out.mean(0), centre, atol=0.01, rtol=0)
+        assert torch.allclose(out.std(0), torch.full((3,), 0.2 / 12**0.5), atol=0.01)
+    with pytest.raises(ValueError, match="quantile positions"):
+        LatentStart(kind, 3, attributes=2).fit(a + noise)
+
+
 def test_unfitted_start_loads_a_fitted_one_from_its_state_dict():
     fitted = LatentStart("mixture:3", 4).fit(torch.randn(100, 4) * 3 + 1)
     fresh = LatentStart("mixture:3", 4)
@@ -100,10 +122,11 @@ def test_unfitted_start_loads_a_fitted_one_from_its_state_dict():
 @pytest.mark.parametrize(
     "text, message",
     [
-        ("normal", "gaussian, marginals or mixture"),
+        ("normal", "gaussian, marginals, conditional"),
         ("mixture", "gaussian, marginals"),
         ("mixture:0", "N >= 1"),
         ("mixture:x", "N >= 1"),
+        ("conditional:0", "N >= 1"),
         ("marginals:3", "gaussian, marginals"),
     ],
 )

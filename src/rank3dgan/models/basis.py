@@ -162,7 +162,11 @@ class BasisGenerator(nn.Module):
         self.start: LatentStart | None = None
         if config.latent_skip:
             m = min(config.latent_dim, config.code_size or basis.size)
-            self.start = start if start is not None else LatentStart(config.latent_start, m)
+            self.start = (
+                start
+                if start is not None
+                else LatentStart(config.latent_start, m, config.num_attributes)
+            )
             if (self.start.kind, self.start.size) != (parse_start(config.latent_start)[0], m):
                 raise ValueError(
                     f"start {self.start.kind} of {self.start.size} entries, config "
@@ -194,7 +198,7 @@ class BasisGenerator(nn.Module):
         c = self.mlp(torch.cat((z, r), dim=1))  # (B, K), or (B, D) codes with a decoder
         if self.start is not None:  # G starts as the fitted start on the leading entries
             m = self.start.size
-            c = torch.cat((c[:, :m] + self.start(z), c[:, m:]), dim=1)
+            c = torch.cat((c[:, :m] + self.start(z, r), c[:, m:]), dim=1)
         return c if self.decoder is None else self.decoder.decode(c)
 
     def train(self, mode: bool = True):

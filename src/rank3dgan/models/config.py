@@ -58,7 +58,7 @@ class GeneratorConfig:
     its standardised codes)."""
     latent_start: str = "gaussian"
     """With ``latent_skip``: the fixed map of z the MLP's output is added to, "gaussian",
-    "marginals" or "mixture:N" (:mod:`rank3dgan.models.latent_start`)."""
+    "marginals", "conditional" or "mixture:N" (:mod:`rank3dgan.models.latent_start`)."""
     code_size: int = 0
     """Basis output: D > 0 makes the MLP emit a D-dimensional code that a frozen decoder,
     trained on the real meshes first, maps to the basis coefficients (0: G emits the

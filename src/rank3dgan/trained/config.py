@@ -68,7 +68,9 @@ class TrainConfig:
     """With ``latent_skip``, what G starts as (the fixed map of z the MLP's output is added
     to; :mod:`rank3dgan.models.latent_start`): "gaussian" (z itself: the data's mean and
     covariance), "marginals" (each coefficient through the real data's quantile function:
-    bounded, the data's marginal shapes) or "mixture:N" (a Gaussian mixture of N components
+    bounded, the data's marginal shapes), "conditional" (the real coefficients' line on the
+    attributes' real quantile positions at u = (r + 1) / 2, plus the residuals' marginals: G
+    starts with the slider) or "mixture:N" (a Gaussian mixture of N components
     fitted to the real coefficients; z[:, m] picks the component). Without latent_skip there
     is no start, and this field is not used."""
     calibrate: bool = False

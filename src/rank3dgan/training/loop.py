@@ -243,7 +243,9 @@ def train(
     autoencoder, decoder_fit = None, state.get("decoder_fit") if state is not None else None
     if config.code_size and state is None:  # on resume G's state dict holds the decoder
         autoencoder, decoder_fit = train_decoder(config, basis, data, dev, proc.main)
-    start = fit_latent_start(config, basis, data, autoencoder) if state is None else None
+    start = None
+    if state is None:
+        start = fit_latent_start(config, basis, data, autoencoder, attributes)
     calibration = calibration_record = scorer = None
     if state is not None and state.get("calibration") is not None:
         calibration = SliderCalibration.from_state(state["calibration"])

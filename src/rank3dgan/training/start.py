@@ -16,9 +16,13 @@ def fit_latent_start(
     basis: LinearBasis,
     data: ChartData,
     autoencoder: CoefficientAutoencoder | None = None,
+    attributes: tuple[str, ...] = (),
 ) -> LatentStart | None:
     """The start fitted to the training meshes' leading whitened coefficients (their codes,
     with a decoder); None without ``latent_skip``.
+
+    ``attributes``: the run's ranked attributes, whose real quantile positions (the
+    dataset scorer's) the ``conditional`` start regresses on.
 
     Every process fits the same start (same data, same seed), so no broadcast is needed.
 
@@ -33,7 +37,14 @@ def fit_latent_start(
             device = next(autoencoder.parameters()).device
             values = autoencoder.encode(values.to(device)).cpu()  # (N, D)
     m = min(config.latent_dim, values.shape[1])
+    start = LatentStart(config.latent_start, m, len(attributes))
+    positions = None
+    if start.kind == "conditional" and attributes:
+        from rank3dgan.training.slider import dataset_scorer
+
+        scorer = dataset_scorer(data.dataset, tuple(attributes))
+        positions = scorer.quantile(data.verts[data.train_meshes].cpu())  # (N, A)
     try:
-        return LatentStart(config.latent_start, m).fit(values[:, :m], seed=config.seed)
+        return start.fit(values[:, :m], seed=config.seed, positions=positions)
     except ValueError as exc:
         raise TrainingError(f"{data.dataset.path}: {exc}") from None

@@ -6,7 +6,10 @@ measured effect, leakage and nearest-real ratio, which ``tests/apps/test_shipped
 the shipped file against with independent measures. Prints one markdown table row per slider
 (the README's table) and the JSON.
 
-    python benchmarks/model_cards.py
+    python benchmarks/model_cards.py [--write]
+
+``--write`` also puts the rows into the tables of README.md and models/README.md (the summary
+table's rows, and each model section's metric table), leaving the prose as it is.
 """
 
 from __future__ import annotations
@@ -195,8 +198,34 @@ def card_table(report: dict, source: str) -> str:
     return "\n".join(lines)
 
 
+def _splice_table(text: str, header: str, body: list[str], after: str = "") -> str:
+    """``text`` with the rows of the first markdown table starting with ``header`` (after the
+    line ``after``, when given) replaced by ``body``."""
+    lines = text.split("\n")
+    start = lines.index(after) if after else 0
+    head = next(i for i in range(start, len(lines)) if lines[i].startswith(header))
+    end = head + 2
+    while end < len(lines) and lines[end].startswith("|"):
+        end += 1
+    return "\n".join(lines[: head + 2] + body + lines[end:])
+
+
+def write_readmes(rows: list[str], tables: dict[str, str]) -> None:
+    """Splice the summary rows and the per-model metric tables into the two READMEs."""
+    summary = "| model | slider | effect |"
+    for path in (ROOT / "README.md", ROOT / "models" / "README.md"):
+        text = _splice_table(path.read_text(), summary, rows)
+        if path.parent.name == "models":
+            for name, table in tables.items():
+                body = table.split("\n")[2:]
+                text = _splice_table(text, "| metric | value |", body, after=f"## {name}")
+        path.write_text(text)
+
+
 def main() -> None:
-    cards, rows = {}, []
+    import sys
+
+    cards, rows, tables = {}, [], {}
     for name, (source, options) in MODELS.items():
         path = ROOT / "models" / "reports" / name.removesuffix(".pt") / "results.json"
         if not path.is_file():
@@ -212,7 +241,10 @@ def main() -> None:
     for name, (source, _) in MODELS.items():
         path = ROOT / "models" / "reports" / name.removesuffix(".pt") / "results.json"
         if path.is_file():
-            print(f"\n## {name}\n\n" + card_table(json.loads(path.read_text()), source))
+            tables[name] = card_table(json.loads(path.read_text()), source)
+            print(f"\n## {name}\n\n" + tables[name])
+    if "--write" in sys.argv[1:]:
+        write_readmes(rows, tables)
 
 
 if __name__ == "__main__":

@@ -52,7 +52,8 @@ def main() -> None:
         near = mesh_distances(gen, ref).min(axis=1) / unit
         print(json.dumps({
             "data": args.data, "start": kind, "samples": n, "cov": m["cov"],
-            "one_nna": m["one_nna"], "mmd_mm": m["mmd_mm"], "nearest_ratio_mean": float(near.mean()),
+            "one_nna": m["one_nna"], "mmd_mm": m["mmd_mm"],
+            "nearest_ratio_mean": float(near.mean()),
             "nearest_ratio_median": float(np.median(near)),
             "nearest_ratio_p95": float(np.quantile(near, 0.95)),
         }))  # fmt: skip

@@ -107,7 +107,15 @@ def test_a_short_run_keeps_the_fitted_decoder_frozen_and_resumes(arms, tmp_path)
     r = torch.zeros(3, 1)
     out = model.generator(z, r)
     code = model.generator.mlp(torch.cat((z, r), 1))
-    code = torch.cat((code[:, :4] + z[:, :4], code[:, 4:]), 1)  # latent_skip of the preset
+    # latent_skip of the preset: its start is fitted to the real meshes' codes.
+    from rank3dgan.models.latent_start import LatentStart
+
+    with torch.no_grad():
+        codes = ae.encode(basis.coefficients(v[train_]))
+    start = LatentStart(model.config.latent_start, 4).fit(codes, seed=0)
+    for key, value in start.state_dict().items():
+        torch.testing.assert_close(model.generator.start.state_dict()[key], value)
+    code = torch.cat((code[:, :4] + start(z), code[:, 4:]), 1)
     torch.testing.assert_close(out.coefficients, model.generator.decoder.decode(code))
     # Resume continues without refitting (the decoder comes from the checkpoint).
     resumed = train("cpu-body", arms.path, tmp_path / "run", steps=6, overrides=overrides,

@@ -243,9 +243,13 @@ def train(
     autoencoder, decoder_fit = None, state.get("decoder_fit") if state is not None else None
     if config.code_size and state is None:  # on resume G's state dict holds the decoder
         autoencoder, decoder_fit = train_decoder(config, basis, data, dev, proc.main)
+    # The real meshes' scorer, fitted once: the quantile loss and a conditional start read it.
+    real_scorer = None
+    if num_attr and (config.quantile_weight > 0 or config.latent_start.startswith("conditional")):
+        real_scorer = dataset_scorer(dataset, attributes)
     start = None
     if state is None:
-        start = fit_latent_start(config, basis, data, autoencoder, attributes)
+        start = fit_latent_start(config, basis, data, autoencoder, attributes, real_scorer)
     calibration = calibration_record = scorer = None
     if state is not None and state.get("calibration") is not None:
         calibration = SliderCalibration.from_state(state["calibration"])
@@ -295,7 +299,7 @@ def train(
 
     ctx = StepContext(config, data, norm, dev, proc, gen, draw, b_local, p_local, num_attr)
     if config.quantile_weight > 0 and num_attr:
-        ctx.scorer = dataset_scorer(dataset, attributes).to(dev)
+        ctx.scorer = real_scorer.to(dev)
     Dc = opt_c = None
     if config.coefficient_critic_weight > 0:
         width = basis.size

@@ -8,6 +8,7 @@ from rank3dgan.models.autoencoder import CoefficientAutoencoder
 from rank3dgan.models.basis import LinearBasis
 from rank3dgan.models.latent_start import LatentStart
 from rank3dgan.trained.config import TrainConfig, TrainingError
+from rank3dgan.trained.scorer import AttributeScorer
 from rank3dgan.training.data import ChartData
 
 
@@ -17,12 +18,14 @@ def fit_latent_start(
     data: ChartData,
     autoencoder: CoefficientAutoencoder | None = None,
     attributes: tuple[str, ...] = (),
+    scorer: AttributeScorer | None = None,
 ) -> LatentStart | None:
     """The start fitted to the training meshes' leading whitened coefficients (their codes,
     with a decoder); None without ``latent_skip``.
 
-    ``attributes``: the run's ranked attributes, whose real quantile positions (the
-    dataset scorer's) the ``conditional`` start regresses on.
+    ``attributes``: the run's ranked attributes, whose real quantile positions the
+    ``conditional`` start regresses on, read by ``scorer`` (the run's dataset scorer; fitted
+    here when None).
 
     Every process fits the same start (same data, same seed), so no broadcast is needed.
 
@@ -40,9 +43,10 @@ def fit_latent_start(
     start = LatentStart(config.latent_start, m, len(attributes))
     positions = None
     if start.kind == "conditional" and attributes:
-        from rank3dgan.training.slider import dataset_scorer
+        if scorer is None:
+            from rank3dgan.training.slider import dataset_scorer
 
-        scorer = dataset_scorer(data.dataset, tuple(attributes))
+            scorer = dataset_scorer(data.dataset, tuple(attributes))
         positions = scorer.quantile(data.verts[data.train_meshes].cpu())  # (N, A)
     try:
         return start.fit(values[:, :m], seed=config.seed, positions=positions)

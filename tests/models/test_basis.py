@@ -78,3 +78,42 @@ def test_basis_generator_charts_are_the_normalised_charts_of_its_mesh(
     assert all(p.grad is not None for p in G.parameters())
     # The basis buffers are rebuilt, not saved: the state dict holds the MLP only.
     assert all(key.startswith("mlp.") for key in G.state_dict())
+
+
+def test_conditional_start_path_is_what_g_makes_with_its_mlp_at_zero(
+    sphere_mesh, sphere_structure
+):
+    """The least-change penalty charges G's pairs for c - start_path: with the MLP's output at
+    zero, G is its conditional start, r still moves it, and nothing is charged."""
+    from rank3dgan.charts.multichart import build_chart_operators
+    from rank3dgan.geometry.torch_ops import to_torch_sparse
+    from rank3dgan.models.latent_start import LatentStart
+
+    verts0, faces = sphere_mesh
+    ops = build_chart_operators(verts0, faces, sphere_structure, 8)
+    g = torch.Generator().manual_seed(2)
+    base = torch.from_numpy(np.asarray(verts0, np.float32))
+    meshes = base * (1 + 0.1 * torch.randn(60, 1, 3, generator=g))
+    basis = LinearBasis.fit(meshes, 4)
+    values = basis.coefficients(meshes)
+    common = dict(
+        num_charts=sphere_structure.n_charts, chart_size=8, num_attributes=1, latent_dim=4,
+        widths=(8, 8), output="basis", basis_size=4, mlp_widths=(16,), latent_skip=True,
+    )  # fmt: skip
+    start = LatentStart("conditional", 4, 1).fit(values, scores=values[:, :1])
+    G = BasisGenerator(
+        GeneratorConfig(**common, latent_start="conditional"), basis,
+        to_torch_sparse(ops.sampling), lambda c: c, start=start,
+    )  # fmt: skip
+    with torch.no_grad():
+        G.mlp[-1].weight.zero_()
+        G.mlp[-1].bias.zero_()
+    z = torch.randn(5, 4, generator=g)
+    low, high = torch.full((5, 1), -1.0), torch.full((5, 1), 1.0)
+    torch.testing.assert_close(G.coefficients(z, high), G.start_path(z, high))
+    assert float((G.coefficients(z, high) - G.coefficients(z, low)).norm(dim=1).min()) > 1
+    marginal = BasisGenerator(
+        GeneratorConfig(**common, latent_start="marginals"), basis,
+        to_torch_sparse(ops.sampling), lambda c: c,
+    )  # fmt: skip
+    assert marginal.start_path(z, high) is None

@@ -11,6 +11,7 @@ import torch
 
 from rank3dgan.models.config import GeneratorConfig
 from rank3dgan.models.latent_start import (
+    MARGINAL_LEVELS,
     LatentStart,
     marginal_map,
     mixture_map,
@@ -88,26 +89,63 @@ def test_mixture_fit_reproduces_two_clusters_and_their_weights():
     assert float((out[:, 0].abs() < 2).float().mean()) < 0.001
 
 
-@pytest.mark.parametrize("kind", ["conditional", "conditional:3"])
-def test_conditional_start_recovers_the_line_and_the_spread_around_it(kind):
-    """Planted: coefficients = a + u B + noise with u the attributes' quantile positions; the
-    fit recovers a and B, and at r the start is centred on a + ((r + 1) / 2) B with the
-    noise's spread, whatever z is."""
+def test_conditional_start_recovers_the_line_and_the_spread_around_it():
+    """Planted: coefficients = a + s B + noise, s two attributes' standardised scores, one of
+    them two-humped (nothing between the humps); the fit recovers a and B, and at r the start
+    is centred on a + S((r + 1) / 2) B (S the real scores' quantile function) with the noise's
+    spread, whatever z is: the median r of the two-humped attribute lands on a hump's edge,
+    not in the gap."""
     gen = torch.Generator().manual_seed(4)
-    u = torch.rand(5000, 2, generator=gen)
+    n = 6000
+    hump = torch.rand(n, generator=gen) * 0.3 + 0.7 * (torch.rand(n, generator=gen) > 0.5)
+    s = torch.stack((torch.randn(n, generator=gen), hump), 1)
+    s = (s - s.mean(0)) / s.std(0)
     a, slope = torch.tensor([1.0, -2.0, 0.5]), torch.tensor([[3.0, 0.0, 1.0], [0.0, -4.0, 2.0]])
-    noise = (torch.rand(5000, 3, generator=gen) - 0.5) * 0.2  # uniform, std 0.058
-    start = LatentStart(kind, 3, attributes=2).fit(a + u @ slope + noise, positions=u)
+    noise = (torch.rand(n, 3, generator=gen) - 0.5) * 0.2  # uniform, std 0.058
+    # The fit reads any linear scale of the scores.
+    start = LatentStart("conditional", 3, attributes=2).fit(a + s @ slope + noise, scores=5 * s + 2)
     torch.testing.assert_close(start.intercept, a, atol=0.01, rtol=0)
     torch.testing.assert_close(start.slope, slope, atol=0.01, rtol=0)
-    for r in ([-1.0, -1.0], [1.0, -0.5], [0.2, 0.9]):
+    for r in ([-1.0, -1.0], [1.0, -0.5], [0.2, 0.9], [0.0, 0.0]):
         rr = torch.tensor(r).expand(4000, 2)
         out = start(torch.randn(4000, 4, generator=gen), rr)
-        centre = a + ((torch.tensor(r) + 1) / 2) @ slope
-        torch.testing.assert_close(out.mean(0), centre, atol=0.01, rtol=0)
+        u = ((torch.tensor(r) + 1) / 2).clamp(0.02, 0.98)
+        grid = np.linspace(0, 1, MARGINAL_LEVELS)  # S: linear between 129 real quantiles
+        level = torch.tensor(
+            [np.interp(float(u[k]), grid, np.quantile(s[:, k].numpy(), grid)) for k in range(2)]
+        ).float()
+        torch.testing.assert_close(out.mean(0), a + level @ slope, atol=0.02, rtol=0)
         assert torch.allclose(out.std(0), torch.full((3,), 0.2 / 12**0.5), atol=0.01)
-    with pytest.raises(ValueError, match="quantile positions"):
-        LatentStart(kind, 3, attributes=2).fit(a + noise)
+    gap = ((0.3 + 0.7) / 2 - float(hump.mean())) / float(hump.std())  # the gap's middle
+    assert float(start.scores_at(torch.zeros(1, 2), 1)[0, 1] - gap) ** 2 > 0.5**2
+    with pytest.raises(ValueError, match="attribute scores"):
+        LatentStart("conditional", 3, attributes=2).fit(a + noise)
+
+
+def test_conditional_mixture_draws_the_cluster_and_the_line_the_score_asks_for():
+    """Planted: a two-humped score picks one of two clusters of the first coefficient (-3 or
+    +3) and moves the second along 2 s. Drawn at the low / high end of r, every draw is in
+    the low / high cluster with the cluster's spread and the second coefficient sits at
+    2 S(u); over uniform r the clusters come back with their weights and nothing between."""
+    gen = torch.Generator().manual_seed(5)
+    n = 4000
+    high = torch.rand(n, generator=gen) > 0.5
+    hump = torch.rand(n, generator=gen) * 0.3 + 0.7 * high
+    s = ((hump - hump.mean()) / hump.std())[:, None]  # (n, 1)
+    noise = torch.randn(n, 2, generator=gen) * 0.1
+    c = torch.stack((torch.where(high, 3.0, -3.0), 2 * s[:, 0]), 1) + noise
+    start = LatentStart("conditional:2", 2, attributes=1).fit(c, scores=s)
+    grid = np.linspace(0, 1, MARGINAL_LEVELS)
+    for r, cluster in ((-1.0, -3.0), (-0.2, -3.0), (0.2, 3.0), (1.0, 3.0)):
+        out = start(torch.randn(3000, 3, generator=gen), torch.full((3000, 1), r))
+        assert float((out[:, 0] - cluster).abs().max()) < 0.6
+        assert abs(float(out[:, 0].std()) - 0.1) < 0.01
+        u = min(max((r + 1) / 2, 0.02), 0.98)
+        level = np.interp(u, grid, np.quantile(s[:, 0].numpy(), grid))
+        assert abs(float(out[:, 1].mean()) - 2 * level) < 0.03
+    out = start(torch.randn(6000, 3, generator=gen), torch.rand(6000, 1, generator=gen) * 2 - 1)
+    assert abs(float((out[:, 0] > 0).float().mean()) - 0.5) < 0.03
+    assert float((out[:, 0].abs() < 2).float().mean()) < 0.001
 
 
 def test_unfitted_start_loads_a_fitted_one_from_its_state_dict():

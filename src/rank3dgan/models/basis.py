@@ -201,6 +201,20 @@ class BasisGenerator(nn.Module):
             c = torch.cat((c[:, :m] + self.start(z, r), c[:, m:]), dim=1)
         return c if self.decoder is None else self.decoder.decode(c)
 
+    def start_path(self, z: Tensor, r: Tensor | None = None) -> Tensor | None:
+        """The whitened coefficients (B, K) of the start alone, G's MLP at zero, where the
+        start reads r (``conditional``); None where it does not (r moves nothing of it).
+
+        The least-change penalty charges G's pairs only for what they move beyond this path,
+        which already is the data's own slider."""
+        if self.start is None or self.start.kind != "conditional":
+            return None
+        r = checked_inputs(self.config, z, r)
+        s = self.start(z, r)  # (B, m)
+        c = torch.zeros(len(z), self.config.code_size or self.config.basis_size).to(s)
+        c[:, : self.start.size] = s
+        return c if self.decoder is None else self.decoder.decode(c)
+
     def train(self, mode: bool = True):
         """Train or eval mode; the frozen decoder stays in eval mode."""
         super().train(mode)

@@ -11,17 +11,27 @@ the real coefficients and the GAN learns the correction. Three starts:
 - ``marginals``: each coefficient through the real data's own quantile function,
   ``start(z)_k = Q_k(Phi(z_k))`` (piecewise linear between ``levels`` quantiles): smooth in z,
   bounded by the data's range, the data's marginal shapes (anny-face: 2.5x).
-- ``conditional``: the real coefficients' least-squares line on the attributes' real
-  quantile positions u (their scorer's quantiles), plus each residual through its real
-  quantile function: ``start(z, r) = a + ((r + 1) / 2) B + Q_res(Phi(z))``. G then starts
-  with the slider the quantile loss asks for (r = -1 / +1 at the real data's lowest /
-  highest quantile) and the data's spread around it; a two-humped attribute (gender) is the
-  line's job, not z's. ``conditional:N`` draws the residuals from a Gaussian mixture of N
-  components fitted to them instead (as ``mixture:N`` does the coefficients).
+- ``conditional``: the real coefficients' least-squares line on the attributes' real scores
+  s (their linear scorer's, standardised), plus each residual through its real quantile
+  function: ``start(z, r) = a + S(u) B + Q_res(Phi(z))``, S the training scores' quantile
+  function at ``u = (r + 1) / 2`` (clipped to [0.02, 0.98], as the quantile loss clips it).
+  The scorer is linear in the coefficients, so the start's score at r is exactly the real
+  score at quantile u: G starts with the slider the quantile loss asks for, and where the
+  real scores are two-humped (anny's gender, whose phenotype has no meshes between the
+  humps) S jumps across the gap, so the line's middle is not a mesh nobody made. z only
+  spreads the meshes around the line. Where the attributes move the mesh non-linearly the
+  line is not enough (anny-face with age, gender and fat: its random draws sit 2.6x as far
+  from the nearest real face as held-out faces do).
+- ``conditional:N``: a Gaussian mixture of N full-covariance components fitted to the
+  coefficients and the standardised scores together, drawn from exactly at the scores S(u):
+  the component by its posterior given S(u) (the spare latent ``z[:, m]`` picks it through
+  Phi), then the component's conditional Gaussian of the coefficients given S(u). Its
+  draws follow the data's clusters and move between them as r does.
 - ``mixture:N``: a Gaussian mixture of N full-covariance components (scikit-learn's EM) on
   the coefficients; the spare latent entry ``z[:, m]`` picks the component through Phi and
   ``z[:, :m]`` is the draw within it, ``mean_j + L_j z``. Smooth within a component,
-  piecewise in ``z[:, m]`` (anny-face: 1.3x, the closest to the data).
+  piecewise in ``z[:, m]`` (anny-face: 1.2x). A mixture's G must carry r across its
+  clusters, which it does poorly where an attribute is what splits them.
 
 The fitted numbers are buffers, so they travel in G's state dict.
 """
@@ -36,6 +46,9 @@ from torch import Tensor, nn
 
 START_KINDS = ("gaussian", "marginals", "conditional", "mixture")
 MARGINAL_LEVELS = 129
+QUANTILE_CLIP = (0.02, 0.98)
+"""The real quantiles r = -1 / +1 stand for in the ``conditional`` start and the quantile
+loss."""
 """Quantiles per coefficient of the ``marginals`` start (about 20 training meshes a bin for
 the lite body)."""
 
@@ -127,19 +140,30 @@ class LatentStart(nn.Module):
         self.kind, self.components = parse_start(kind)
         self.size = size
         self.attributes = attributes
+        n, a = self.components, attributes
         if self.kind == "conditional":
+            # The standardised real scores' quantiles, (A, levels); until fitted a line.
+            ramp = torch.linspace(-1.7, 1.7, MARGINAL_LEVELS)
+            self.register_buffer("score_levels", ramp.repeat(a, 1))
+        if self.kind == "conditional" and not n:
             self.register_buffer("intercept", torch.zeros(size))
-            self.register_buffer("slope", torch.zeros(attributes, size))
-        if self.kind == "marginals" or (self.kind == "conditional" and not self.components):
+            self.register_buffer("slope", torch.zeros(a, size))
+        if self.kind == "marginals" or (self.kind == "conditional" and not n):
             levels = torch.linspace(0, 1, MARGINAL_LEVELS)[:, None]
             # Until fitted (or loaded): the standard normal's own quantiles, i.e. ~identity.
             normal = torch.special.ndtri(levels.clamp(1e-3, 1 - 1e-3)).expand(-1, size)
             self.register_buffer("quantiles", normal.contiguous().clone())
-        elif self.components:
-            n = self.components
+        elif n:
             self.register_buffer("cumulative", torch.arange(1, n + 1, dtype=torch.float32) / n)
             self.register_buffer("means", torch.zeros(n, size))
             self.register_buffer("cholesky", torch.eye(size).repeat(n, 1, 1))
+        if self.kind == "conditional" and n:
+            # Per component: the scores' mean, precision and log-determinant (the posterior
+            # given the scores) and the gain of the coefficients' conditional mean on them.
+            self.register_buffer("score_means", torch.zeros(n, a))
+            self.register_buffer("score_precision", torch.eye(a).repeat(n, 1, 1))
+            self.register_buffer("score_logdet", torch.zeros(n))
+            self.register_buffer("gain", torch.zeros(n, a, size))
 
     def forward(self, z: Tensor, r: Tensor | None = None) -> Tensor:
         """z (B, latent_dim), r (B, A) -> (B, m); the mixture also reads ``z[:, m]``, the
@@ -147,13 +171,50 @@ class LatentStart(nn.Module):
         m = self.size
         if self.kind == "marginals":
             return marginal_map(z[:, :m], self.quantiles)
+        if self.kind == "conditional" and self.components:
+            return self._conditional_mixture(z, self.scores_at(r, len(z)))
         if self.kind == "conditional":
-            u = 0.5 if r is None or self.attributes == 0 else (r + 1) / 2  # (B, A)
-            line = self.intercept + (u @ self.slope if self.attributes else 0.0)
+            line = self.intercept
+            if self.attributes:
+                line = line + self.scores_at(r, len(z)) @ self.slope
             return line + self._spread(z)
         if self.kind == "mixture":
             return self._spread(z)
         return z[:, :m]
+
+    def scores_at(self, r: Tensor | None, batch: int) -> Tensor:
+        """The conditional start's standardised real scores at r (B, A) -> (B, A): the
+        training scores' quantile function at ``(r + 1) / 2``, clipped to
+        ``QUANTILE_CLIP`` (None: the median, r = 0)."""
+        from rank3dgan.trained.calibration import interp  # (trained imports models)
+
+        levels = self.score_levels
+        if r is None:
+            r = torch.zeros(batch, self.attributes, device=levels.device, dtype=levels.dtype)
+        u = ((r + 1) / 2).clamp(*QUANTILE_CLIP)
+        if not self.attributes:
+            return u
+        grid = torch.linspace(0, 1, levels.shape[1], device=levels.device, dtype=levels.dtype)
+        return torch.stack([interp(u[:, a], grid, levels[a]) for a in range(u.shape[1])], 1)
+
+    def component_posterior(self, scores: Tensor) -> Tensor:
+        """``conditional:N``: each component's probability given the scores, (B, A) ->
+        (B, N)."""
+        d = scores[:, None, :] - self.score_means  # (B, N, A)
+        maha = torch.einsum("bna,nac,bnc->bn", d, self.score_precision, d)
+        prior = torch.log(torch.diff(self.cumulative, prepend=self.cumulative.new_zeros(1)))
+        return torch.softmax(prior - 0.5 * (self.score_logdet + maha), dim=1)
+
+    def _conditional_mixture(self, z: Tensor, scores: Tensor) -> Tensor:
+        """Draws of the coefficients given the scores (B, A) -> (B, m)."""
+        m = self.size
+        cumulative = self.component_posterior(scores).cumsum(1)  # (B, N)
+        cumulative[:, -1] = 1.0
+        u = _phi(z[:, m]).contiguous()[:, None]
+        j = torch.searchsorted(cumulative.contiguous(), u)[:, 0].clamp(max=self.components - 1)
+        d = scores - self.score_means[j]  # (B, A)
+        mean = self.means[j] + torch.einsum("ba,bam->bm", d, self.gain[j])
+        return mean + torch.einsum("bij,bj->bi", self.cholesky[j], z[:, :m])
 
     def _spread(self, z: Tensor) -> Tensor:
         """The fitted mixture's (N > 0) or marginals' draw from z, (B, m)."""
@@ -163,14 +224,14 @@ class LatentStart(nn.Module):
         return marginal_map(z[:, :m], self.quantiles)
 
     @torch.no_grad()
-    def fit(self, values: Tensor, seed: int = 0, positions: Tensor | None = None) -> LatentStart:
+    def fit(self, values: Tensor, seed: int = 0, scores: Tensor | None = None) -> LatentStart:
         """Fit to the real coefficients (or codes) of the training meshes.
 
         Args:
             values: (N, m) whitened coefficients / codes.
             seed: the mixture's initialisation.
-            positions: (N, A) the meshes' real quantiles per attribute, in [0, 1]
-                (``conditional``; required there when A > 0).
+            scores: (N, A) the meshes' attribute scores, on any linear scale (the run's
+                real-data scorer's; ``conditional``, required there when A > 0).
 
         Returns:
             self.
@@ -184,12 +245,18 @@ class LatentStart(nn.Module):
         if self.kind == "conditional":
             design = torch.ones(len(x), 1 + self.attributes, dtype=torch.float64)
             if self.attributes:
-                if positions is None or tuple(positions.shape) != (len(x), self.attributes):
+                if scores is None or tuple(scores.shape) != (len(x), self.attributes):
                     raise ValueError(
-                        f"the conditional start needs ({len(x)}, {self.attributes}) quantile "
-                        f"positions, got {None if positions is None else tuple(positions.shape)}"
+                        f"the conditional start needs ({len(x)}, {self.attributes}) attribute "
+                        f"scores, got {None if scores is None else tuple(scores.shape)}"
                     )
-                design[:, 1:] = positions.detach().double().cpu()
+                s = scores.detach().double().cpu()
+                s = (s - s.mean(0)) / s.std(0).clamp_min(1e-12)
+                design[:, 1:] = s
+                levels = torch.linspace(0, 1, MARGINAL_LEVELS, dtype=torch.float64)
+                self.score_levels.copy_(torch.quantile(s, levels, dim=0).T.float())
+            if self.components:
+                return self._fit_conditional_mixture(x, design[:, 1:], seed)
             coef = torch.linalg.lstsq(design, x).solution  # (1 + A, m)
             self.intercept.copy_(coef[0].float())
             self.slope.copy_(coef[1:].float())
@@ -200,22 +267,52 @@ class LatentStart(nn.Module):
             levels = torch.linspace(0, 1, MARGINAL_LEVELS, dtype=torch.float64)
             self.quantiles.copy_(torch.quantile(x, levels, dim=0).float())
         elif self.components:
-            from sklearn.mixture import GaussianMixture
-
-            n = self.components
-            if len(x) < 2 * n:
-                raise ValueError(
-                    f"a mixture of {n} components needs at least {2 * n} training meshes, "
-                    f"got {len(x)}"
-                )
-            gm = GaussianMixture(n, covariance_type="full", random_state=seed, reg_covar=1e-4)
-            gm.fit(x.numpy())
-            order = np.argsort(-gm.weights_)
-            weights = torch.as_tensor(gm.weights_[order])
-            self.cumulative.copy_((weights.cumsum(0) / weights.sum()).float())
-            self.cumulative[-1] = 1.0
-            self.means.copy_(torch.as_tensor(gm.means_[order]).float())
-            self.cholesky.copy_(
-                torch.linalg.cholesky(torch.as_tensor(gm.covariances_[order])).float()
-            )
+            gm = _mixture(x, self.components, seed)
+            self._store_mixture(gm.weights_, gm.means_, gm.covariances_)
         return self
+
+    def _store_mixture(self, weights, means, covariances) -> np.ndarray:
+        """Store components (heaviest first) as cumulative weights, means and Cholesky
+        factors; returns the order."""
+        order = np.argsort(-weights)
+        w = torch.as_tensor(weights[order])
+        self.cumulative.copy_((w.cumsum(0) / w.sum()).float())
+        self.cumulative[-1] = 1.0
+        self.means.copy_(torch.as_tensor(means[order]).float())
+        self.cholesky.copy_(torch.linalg.cholesky(torch.as_tensor(covariances[order])).float())
+        return order
+
+    def _fit_conditional_mixture(self, x: Tensor, s: Tensor, seed: int) -> LatentStart:
+        """``conditional:N``: a mixture on (coefficients, scores) (N, m + A), split into the
+        scores' marginal and the coefficients' conditional per component."""
+        m = self.size
+        gm = _mixture(torch.cat((x, s), 1), self.components, seed)
+        cov = torch.as_tensor(gm.covariances_)  # (N, m + A, m + A)
+        c_cc, c_cs, c_ss = cov[:, :m, :m], cov[:, :m, m:], cov[:, m:, m:]
+        precision = torch.linalg.inv(c_ss)  # (N, A, A)
+        gain = precision @ c_cs.transpose(1, 2)  # (N, A, m)
+        rest = c_cc - c_cs @ gain  # (N, m, m), the conditional covariance
+        rest = 0.5 * (rest + rest.transpose(1, 2))
+        order = self._store_mixture(gm.weights_, gm.means_[:, :m], rest.numpy())
+        self.score_means.copy_(torch.as_tensor(gm.means_[order, m:]).float())
+        self.score_precision.copy_(precision[order].float())
+        self.score_logdet.copy_(torch.linalg.slogdet(c_ss[order]).logabsdet.float())
+        self.gain.copy_(gain[order].float())
+        return self
+
+
+def _mixture(x: Tensor, components: int, seed: int):
+    """scikit-learn's full-covariance Gaussian mixture fitted to x (N, d).
+
+    Raises:
+        ValueError: fewer than 2 meshes a component.
+    """
+    from sklearn.mixture import GaussianMixture
+
+    if len(x) < 2 * components:
+        raise ValueError(
+            f"a mixture of {components} components needs at least {2 * components} training "
+            f"meshes, got {len(x)}"
+        )
+    gm = GaussianMixture(components, covariance_type="full", random_state=seed, reg_covar=1e-4)
+    return gm.fit(x.numpy())

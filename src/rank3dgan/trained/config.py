@@ -172,7 +172,8 @@ class TrainConfig:
     least_change_weight: float = 0.0
     """Weight of a least-change penalty mean ||c(z, r1) - c(z, r2)||^2 on G's shared-z pairs
     (basis output: whitened coefficients), so r moves the mesh no more than the ranking needs
-    (0: off; needs pairs_share_z)."""
+    (0: off; needs pairs_share_z). Under a ``conditional`` latent start it charges only the
+    move beyond the start's own path (``BasisGenerator.start_path``)."""
     lr_generator: float = 1e-4
     """Adam learning rate of G."""
     lr_critic: float = 1e-4

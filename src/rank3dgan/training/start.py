@@ -23,8 +23,8 @@ def fit_latent_start(
     """The start fitted to the training meshes' leading whitened coefficients (their codes,
     with a decoder); None without ``latent_skip``.
 
-    ``attributes``: the run's ranked attributes, whose real quantile positions the
-    ``conditional`` start regresses on, read by ``scorer`` (the run's dataset scorer; fitted
+    ``attributes``: the run's ranked attributes, whose real scores the ``conditional`` start
+    regresses on, read by ``scorer`` (the run's dataset scorer; fitted
     here when None).
 
     Every process fits the same start (same data, same seed), so no broadcast is needed.
@@ -41,14 +41,14 @@ def fit_latent_start(
             values = autoencoder.encode(values.to(device)).cpu()  # (N, D)
     m = min(config.latent_dim, values.shape[1])
     start = LatentStart(config.latent_start, m, len(attributes))
-    positions = None
+    scores = None
     if start.kind == "conditional" and attributes:
         if scorer is None:
             from rank3dgan.training.slider import dataset_scorer
 
             scorer = dataset_scorer(data.dataset, tuple(attributes))
-        positions = scorer.quantile(data.verts[data.train_meshes].cpu())  # (N, A)
+        scores = scorer.score(data.verts[data.train_meshes].cpu())  # (N, A)
     try:
-        return start.fit(values[:, :m], seed=config.seed, positions=positions)
+        return start.fit(values[:, :m], seed=config.seed, scores=scores)
     except ValueError as exc:
         raise TrainingError(f"{data.dataset.path}: {exc}") from None

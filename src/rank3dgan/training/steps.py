@@ -29,6 +29,7 @@ from rank3dgan.models.losses import (
     wgan_critic_loss,
     wgan_generator_loss,
 )
+from rank3dgan.models.latent_start import QUANTILE_CLIP
 from rank3dgan.trained.calibration import interp
 from rank3dgan.trained.config import TrainConfig
 from rank3dgan.trained.scorer import AttributeScorer
@@ -81,7 +82,7 @@ class StepContext:
 def quantile_loss(scorer: AttributeScorer, verts: Tensor, r: Tensor) -> Tensor:
     """mean(((s(verts) - S((r + 1) / 2)) / sd)^2) over samples and attributes (see
     ``TrainConfig.quantile_weight``): s the scorer, S its training scores' quantile function
-    (quantiles clipped to [0.02, 0.98]), sd their std.
+    (quantiles clipped to ``QUANTILE_CLIP``, [0.02, 0.98]), sd their std.
 
     Args:
         scorer: the real-data scorer, on verts' device.
@@ -90,7 +91,7 @@ def quantile_loss(scorer: AttributeScorer, verts: Tensor, r: Tensor) -> Tensor:
     """
     sorted_scores = scorer.sorted_scores.to(verts)
     grid = torch.linspace(0, 1, sorted_scores.shape[1], device=verts.device)
-    q = ((r + 1) / 2).clamp(0.02, 0.98)
+    q = ((r + 1) / 2).clamp(*QUANTILE_CLIP)
     target = torch.stack(
         [interp(q[:, a], grid, sorted_scores[a]) for a in range(r.shape[1])], dim=1
     )
@@ -229,6 +230,10 @@ def generator_step(
         loss = loss + cfg.quantile_weight * logs["quantile"]
     if cfg.least_change_weight > 0 and ctx.num_attributes:
         c = out.coefficients
+        start_path = getattr(G, "start_path", None)  # a conditional start's own slider
+        path = start_path(z, r) if start_path is not None else None
+        if path is not None:
+            c = c - path
         logs["least_change"] = (c[:half] - c[half : 2 * half]).square().sum(1).mean()
         loss = loss + cfg.least_change_weight * logs["least_change"]
     _apply(loss, opt, G, ctx.process)

@@ -69,10 +69,13 @@ class TrainConfig:
     to; :mod:`rank3dgan.models.latent_start`): "gaussian" (z itself: the data's mean and
     covariance), "marginals" (each coefficient through the real data's quantile function:
     bounded, the data's marginal shapes), "conditional" (the real coefficients' line on the
-    attributes' real quantile positions at u = (r + 1) / 2, plus the residuals' marginals: G
-    starts with the slider) or "mixture:N" (a Gaussian mixture of N components
-    fitted to the real coefficients; z[:, m] picks the component). Without latent_skip there
-    is no start, and this field is not used."""
+    attributes' real scores, read at the real score of quantile u = (r + 1) / 2, plus the
+    residuals' marginals: G starts with the slider), "conditional:N" (a Gaussian mixture of
+    N components on the coefficients and the scores together, drawn from given the scores at
+    u: where the attributes split the data into clusters, r picks the cluster) or
+    "mixture:N" (a Gaussian mixture of N components fitted to the real coefficients; z[:, m]
+    picks the component). Without latent_skip there is no start, and this field is not
+    used."""
     calibrate: bool = False
     """Map the user's r in [-1, 1] onto the range of r where the median rank score of G(z, r)
     lies between the real training meshes' 2nd and 98th percentile scores (fitted after the

@@ -46,16 +46,17 @@ from torch import Tensor, nn
 
 START_KINDS = ("gaussian", "marginals", "conditional", "mixture")
 MARGINAL_LEVELS = 129
+"""Quantiles per coefficient of the ``marginals`` start (about 20 training meshes a bin for
+the lite body)."""
 QUANTILE_CLIP = (0.02, 0.98)
 """The real quantiles r = -1 / +1 stand for in the ``conditional`` start and the quantile
 loss."""
-"""Quantiles per coefficient of the ``marginals`` start (about 20 training meshes a bin for
-the lite body)."""
 
 
 def parse_start(text: str) -> tuple[str, int]:
     """``"gaussian"`` / ``"marginals"`` / ``"conditional[:N]"`` / ``"mixture:N"`` -> (kind,
-    N or 0): N mixture components (for ``conditional``, of the residuals; 0: marginals).
+    N or 0): N mixture components (for ``conditional``, of the coefficients and scores
+    together; 0: the line and the residuals' marginals).
 
     Raises:
         ValueError: anything else.

@@ -78,9 +78,11 @@ _BODY_CPU = dict(
     # Round five (benchmarks/results/diversity.md): G starts at each whitened coefficient's own
     # real distribution instead of the Gaussian, whose tails leave anny's bounded phenotypes.
     # lite3000, 1,200 steps, same seed: random samples 1.76x -> 1.41x from real, COV / 1-NNA
-    # 0.51 / 0.59 -> 0.59 / 0.55, held-out rank accuracy 0.85 -> 1.00. On the face's identity
-    # attributes (face-ag: age, gender, fat) G then reaches only 14% of gender's real range;
-    # train those with --set latent_start=gaussian (models/README.md).
+    # 0.51 / 0.59 -> 0.59 / 0.55, held-out rank accuracy 0.85 -> 1.00. Where the attributes
+    # split the data into clusters (raised arms; the face's age, gender and fat, each
+    # two-humped) G then cannot carry r across them: train those with
+    # --set latent_start=conditional:10, which starts G at the data's mixture given the score
+    # r asks for (round six: arms-raised-cpu, face-age-gender-cpu; models/README.md).
     latent_start="marginals",
     coefficient_critic_weight=1.0,
     coefficient_critic_steps=5,

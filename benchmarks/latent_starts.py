@@ -4,10 +4,11 @@
 
 For each ``latent_start`` (``rank3dgan.models.latent_start``) fitted to the training meshes'
 64 whitened PCA coefficients as ``rank3dgan train`` fits it, draws ``--samples`` meshes of
-the start alone (G's MLP at zero; for ``conditional``, fitted on ``--attributes``' scores, each
-draw at its own uniform r in [-1, 1] as ``generate --random-r`` draws) and prints one JSON line: COV,
-1-NNA and MMD against as many held-out meshes, and the mean / median / 95th-percentile
-distance to the nearest of 1,000 training meshes over the held-out meshes' own (per-vertex).
+the start alone (G's MLP at zero; for ``conditional``, fitted on ``--attributes``' scores,
+each draw at its own uniform r in [-1, 1] as ``generate --random-r`` draws) and prints one
+JSON line: COV, 1-NNA and MMD against as many held-out meshes, and the mean / median /
+95th-percentile distance to the nearest of 1,000 training meshes over the held-out meshes'
+own (per-vertex).
 """
 
 from __future__ import annotations
@@ -54,7 +55,8 @@ def main() -> None:
     r = torch.rand(n, len(attributes), generator=torch.Generator().manual_seed(1)) * 2 - 1
     scores = None
     for kind in args.starts:
-        if parse_start(kind)[0] == "conditional":
+        conditional = parse_start(kind)[0] == "conditional"
+        if conditional:
             if scores is None:
                 scores = dataset_scorer(dataset, attributes).score(verts)  # (N, A)
             start = LatentStart(kind, basis.size, len(attributes))
@@ -67,7 +69,7 @@ def main() -> None:
         near = mesh_distances(gen, ref).min(axis=1) / unit
         print(json.dumps({
             "data": args.data, "start": kind, "samples": n,
-            "attributes": list(attributes) if parse_start(kind)[0] == "conditional" else [], "cov": m["cov"],
+            "attributes": list(attributes) if conditional else [], "cov": m["cov"],
             "one_nna": m["one_nna"], "mmd_mm": m["mmd_mm"],
             "nearest_ratio_mean": float(near.mean()),
             "nearest_ratio_median": float(np.median(near)),

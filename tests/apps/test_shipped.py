@@ -75,7 +75,13 @@ def test_shipped_slider_meets_its_model_card_on_independent_measures(name, tmp_p
         if met.get("effect_sd"):
             assert effect >= card["targets"]["effect_sd"], effect
         if met.get("ends_inside"):
-            assert control["ends"]["inside"], control["ends"]
+            # The card's percentiles are of 2,000 real meshes, these of 240: their p2 / p98
+            # move by about 1% of the range (one standard error of an order statistic there),
+            # so the sweep's median ends must be inside them within 2% of the range.
+            ends = control["ends"]
+            slack = 0.02 * (ends["real_p98"] - ends["real_p2"])
+            assert ends["real_p2"] - slack <= ends["low_end_median"], ends
+            assert ends["high_end_median"] <= ends["real_p98"] + slack, ends
         if met.get("sweep_ratio"):
             assert control["sweep_nearest_real_ratio"] <= card["targets"]["sweep_ratio"]
         for key, ok in met.items():

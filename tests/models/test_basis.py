@@ -80,9 +80,7 @@ def test_basis_generator_charts_are_the_normalised_charts_of_its_mesh(
     assert all(key.startswith("mlp.") for key in G.state_dict())
 
 
-def test_conditional_start_path_is_what_g_makes_with_its_mlp_at_zero(
-    sphere_mesh, sphere_structure
-):
+def test_conditional_start_path_is_what_g_makes_with_its_mlp_at_zero(sphere_mesh, sphere_structure):
     """The least-change penalty charges G's pairs for c - start_path: with the MLP's output at
     zero, G is its conditional start, r still moves it, and nothing is charged."""
     from rank3dgan.charts.multichart import build_chart_operators

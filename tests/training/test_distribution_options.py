@@ -187,10 +187,11 @@ def test_the_quantile_loss_puts_g_at_the_asked_quantiles(lite, tmp_path):
     assert any("loss/quantile" in line for line in log.splitlines())
 
 
-@pytest.mark.parametrize("start", ["marginals", "mixture:2"])
+@pytest.mark.parametrize("start", ["marginals", "mixture:2", "conditional:2"])
 def test_latent_start_is_fitted_to_the_training_coefficients_and_resumes(lite, tmp_path, start):
-    """After one step G's start is the fit to the real coefficients (not the unfitted default),
-    it travels in the checkpoint, and a resumed run keeps it."""
+    """After one step G's start is the fit to the real coefficients (not the unfitted default;
+    the conditional start's with the run's real-data scores), it travels in the checkpoint,
+    and a resumed run keeps it."""
     from rank3dgan.data import load_dataset
     from rank3dgan.models.latent_start import LatentStart
     from rank3dgan.trained import load_checkpoint
@@ -207,7 +208,13 @@ def test_latent_start_is_fitted_to_the_training_coefficients_and_resumes(lite, t
     from rank3dgan.models.basis import LinearBasis
 
     coefficients = LinearBasis.from_state(basis).coefficients(verts)
-    expected = LatentStart(start, 35).fit(coefficients, seed=0)
+    names = model.attribute_names
+    scores = None
+    if start.startswith("conditional"):
+        from rank3dgan.training.slider import dataset_scorer
+
+        scores = dataset_scorer(dataset, names).score(verts)
+    expected = LatentStart(start, 35, len(names)).fit(coefficients, seed=0, scores=scores)
     for name, value in expected.state_dict().items():
         torch.testing.assert_close(G.start.state_dict()[name], value, atol=1e-4, rtol=1e-4)
     train("cpu-body", lite, run, steps=2, overrides=overrides, resume=True)

@@ -22,6 +22,7 @@ from torch import Tensor
 from torch.nn import functional as F
 
 from rank3dgan.charts.normalize import ChartNormalizer
+from rank3dgan.models.latent_start import QUANTILE_CLIP
 from rank3dgan.models.losses import (
     generator_ranking_loss,
     gradient_penalty,
@@ -29,7 +30,6 @@ from rank3dgan.models.losses import (
     wgan_critic_loss,
     wgan_generator_loss,
 )
-from rank3dgan.models.latent_start import QUANTILE_CLIP
 from rank3dgan.trained.calibration import interp
 from rank3dgan.trained.config import TrainConfig
 from rank3dgan.trained.scorer import AttributeScorer

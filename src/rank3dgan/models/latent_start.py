@@ -99,8 +99,14 @@ def marginal_map(z: Tensor, quantiles: Tensor) -> Tensor:
     Returns:
         (B, m): ``Q_k(Phi(z_k))``, linear between levels (differentiable in z).
     """
+    return quantile_map(_phi(z), quantiles)
+
+
+def quantile_map(u: Tensor, quantiles: Tensor) -> Tensor:
+    """Each column of u (in [0, 1]) through its quantile function, (B, m) -> (B, m); the
+    quantiles (L, m) are at levels 0, 1/(L-1), ..., 1, linear between them."""
     levels = quantiles.shape[0]
-    x = _phi(z) * (levels - 1)
+    x = u.clamp(0, 1) * (levels - 1)
     i = x.floor().long().clamp(0, levels - 2)
     w = x - i
     low = torch.gather(quantiles, 0, i)
@@ -187,16 +193,13 @@ class LatentStart(nn.Module):
         """The conditional start's standardised real scores at r (B, A) -> (B, A): the
         training scores' quantile function at ``(r + 1) / 2``, clipped to
         ``QUANTILE_CLIP`` (None: the median, r = 0)."""
-        from rank3dgan.trained.calibration import interp  # (trained imports models)
-
         levels = self.score_levels
         if r is None:
             r = torch.zeros(batch, self.attributes, device=levels.device, dtype=levels.dtype)
         u = ((r + 1) / 2).clamp(*QUANTILE_CLIP)
         if not self.attributes:
             return u
-        grid = torch.linspace(0, 1, levels.shape[1], device=levels.device, dtype=levels.dtype)
-        return torch.stack([interp(u[:, a], grid, levels[a]) for a in range(u.shape[1])], 1)
+        return quantile_map(u, levels.T)
 
     def component_posterior(self, scores: Tensor) -> Tensor:
         """``conditional:N``: each component's probability given the scores, (B, A) ->

@@ -1,8 +1,8 @@
 """Where a basis generator starts: the fixed map its latent skip adds to the MLP's output.
 
 With ``latent_skip``, G's leading m whitened coefficients (or decoder codes) are
-``start(z) + MLP(z, r)``, so before any training G already samples a distribution fitted to
-the real coefficients and the GAN learns the correction. Three starts:
+``start(z, r) + MLP(z, r)``, so before any training G already samples a distribution fitted to
+the real coefficients and the GAN learns the correction. The starts:
 
 - ``gaussian``: ``start(z) = z[:, :m]``, the Gaussian with the data's mean and covariance
   along the principal directions. anny's meshes come from bounded, often two-humped

@@ -71,6 +71,15 @@ def test_a_small_dataset_prepares_with_one_warning(tmp_path, capsys):
     assert prepare("two", 2, 2, "--holdout", "0.4") == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "use more meshes (--meshes)" in err
+    # pairs over the whole range: recorded, and a gap no mesh can keep is refused up front
+    assert prepare("range", 40, 20, "--pair-gap", "0.3") == 0
+    meta = json.loads((tmp_path / "range" / "dataset.json").read_text())
+    assert meta["pairs_from"] == "range, quantile gap >= 0.3"
+    capsys.readouterr()
+    assert prepare("wide", 40, 20, "--pair-gap", "0.8") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "gap must be in (0, 0.5]" in err
+    assert not (tmp_path / "wide").exists()
 
 
 def test_dataset_errors_are_one_line(tmp_path):

@@ -10,6 +10,7 @@ from rank3dgan.data.pairs import (
     count_drawable_pairs,
     make_pairs,
     sample_pairs,
+    sample_range_pairs,
     split_given_pairs,
     split_meshes,
 )
@@ -177,3 +178,52 @@ def test_nothing_to_draw_names_the_flag():
     with pytest.raises(SourceError, match=r"any of the 1 pairs.*--meshes.*--pairs"):
         make_pairs(ends, attrs, np.array([1, 0, 1, 1], np.uint8), 1, 0.9, 0.0,
                    np.random.default_rng(0))  # fmt: skip
+
+
+def slow_quantiles(values):
+    """(M, A) -> (M, A) each value's rank among its column, over M - 1, by counting."""
+    m = len(values)
+    out = np.zeros(values.shape)
+    for a in range(values.shape[1]):
+        for k in range(m):
+            below = sum(values[t, a] < values[k, a] for t in range(m))
+            ties = sum(values[t, a] == values[k, a] and t < k for t in range(m))
+            out[k, a] = (below + ties) / (m - 1)
+    return out
+
+
+@pytest.mark.parametrize("n_attr", [1, 2])
+def test_range_pairs_keep_the_gap_and_label_every_attribute_that_far_apart(n_attr):
+    rng = np.random.default_rng(3)
+    attrs = rng.normal(size=(120, n_attr))
+    candidates = np.sort(rng.choice(120, 90, replace=False))
+    i, j, labels = sample_range_pairs(attrs, candidates, 300, 0.25, np.random.default_rng(4))
+    q = dict(zip(candidates, slow_quantiles(attrs[candidates]), strict=True))
+    assert len({(min(a, b), max(a, b)) for a, b in zip(i, j, strict=True)}) == 300
+    for p in range(300):
+        assert i[p] in q and j[p] in q and i[p] != j[p]
+        far = np.abs(q[i[p]] - q[j[p]]) >= 0.25 - 1e-12
+        assert far.any()
+        expected = np.where(far, (attrs[i[p]] > attrs[j[p]]).astype(int), -1)
+        np.testing.assert_array_equal(labels[p], expected)
+    # Unlike end pairs, the members come from the whole range: the middle half holds a share.
+    members = np.concatenate([[q[k][0] for k in i], [q[k][0] for k in j]])
+    assert 0.2 < np.mean((members > 0.25) & (members < 0.75)) < 0.5
+    assert 0.4 < np.mean(labels[labels >= 0]) < 0.6  # the order is random
+
+
+def test_range_pairs_in_make_pairs_stay_in_their_split_and_refuse_bad_gaps():
+    rng = np.random.default_rng(0)
+    attrs = rng.uniform(size=(200, 1))
+    ends = np.where(attrs > 0.5, 1, -1).astype(np.int8)
+    split = split_meshes(200, 0.2, rng)
+    pairs = make_pairs(ends, attrs, split, 100, 0.2, 0.1, rng, min_gap=0.3)
+    assert (pairs.split == TRAIN).sum() == 80 and (pairs.split == HOLDOUT).sum() == 20
+    np.testing.assert_array_equal(split[pairs.i], pairs.split)
+    np.testing.assert_array_equal(split[pairs.j], pairs.split)
+    assert pairs.flipped.sum() == 8 and not pairs.flipped[pairs.split == HOLDOUT].any()
+    for gap in (0.0, 0.6):
+        with pytest.raises(SourceError, match="quantile gap"):
+            sample_range_pairs(attrs, np.arange(200), 5, gap, rng)
+    with pytest.raises(SourceError, match="known value"):
+        sample_range_pairs(np.array([[0.0], [np.nan]]), np.arange(2), 1, 0.5, rng)

@@ -10,6 +10,9 @@ from rank3dgan.models import MODEL_PRESETS, Critic
 from rank3dgan.models.losses import (
     generator_ranking_loss,
     gradient_penalty,
+    nonsaturating_critic_loss,
+    nonsaturating_generator_loss,
+    r1_penalty,
     ranking_accuracy,
     ranking_loss,
     wgan_critic_loss,
@@ -22,6 +25,38 @@ def test_wgan_losses_by_hand():
     fake = torch.tensor([-1.0, 0.5])
     assert wgan_critic_loss(real, fake).item() == pytest.approx(-0.25 - 2.0)
     assert wgan_generator_loss(fake).item() == pytest.approx(0.25)
+
+
+def test_nonsaturating_losses_by_hand():
+    real = torch.tensor([1.0, -2.0])
+    fake = torch.tensor([0.5, 0.0, -1.0])
+
+    def softplus(x):
+        return math.log1p(math.exp(x))
+
+    critic = (softplus(-1.0) + softplus(2.0)) / 2 + (softplus(0.5) + softplus(0.0) + softplus(-1.0)) / 3
+    assert nonsaturating_critic_loss(real, fake).item() == pytest.approx(critic)
+    generator = -sum(math.log(1 / (1 + math.exp(-f))) for f in (0.5, 0.0, -1.0)) / 3
+    assert nonsaturating_generator_loss(fake).item() == pytest.approx(generator)
+
+
+def test_r1_penalty_matches_per_sample_loop_at_the_real_inputs():
+    torch.manual_seed(0)
+    w = torch.randn(3, 4, dtype=torch.float64)
+
+    def critic(x):  # a non-linear critic: its gradient depends on x
+        return torch.tanh(x @ w).sum(1)
+
+    real = torch.randn(5, 3, dtype=torch.float64)
+    slow = 0.0
+    for b in range(5):
+        x = real[b : b + 1].clone().requires_grad_(True)
+        (g,) = torch.autograd.grad(critic(x).sum(), x)
+        slow += float((g**2).sum())
+    assert r1_penalty(critic, real, 4.0).item() == pytest.approx(4.0 / 2 * slow / 5, rel=1e-9)
+    # A linear critic's penalty is gamma / 2 ||w||^2 wherever the inputs are.
+    v = torch.tensor([3.0, 4.0])
+    assert r1_penalty(lambda x: x @ v, torch.randn(6, 2), 1.0).item() == pytest.approx(12.5)
 
 
 def slow_ranking_loss(si, sj, labels):

@@ -78,6 +78,9 @@ def test_dry_run_shows_the_options(lite, tmp_path, capsys):
         (dict(generator_output="basis:8", quantile_weight=-1.0), ">= 0"),
         (dict(generator_output="basis:8", calibration_scale="pixels"), "calibration_scale"),
         (dict(generator_output="basis:8", coefficient_critic_input="code"), "decoder:D"),
+        (dict(adversarial_loss="hinge"), "adversarial_loss must be one of"),
+        (dict(r1_weight=-1.0), "r1_weight"),
+        (dict(rank_ramp_steps=-5), "rank_ramp_steps"),
     ],
 )
 def test_combinations_it_cannot_serve_are_refused(fields, message):
@@ -227,3 +230,40 @@ def test_latent_start_is_fitted_to_the_training_coefficients_and_resumes(lite, t
     assert plain.model(1, 64, "disk", 1).generator.latent_start == "gaussian"
     with pytest.raises(TrainingError, match="mixture:N"):
         TrainConfig(generator_output="basis:8", latent_skip=True, latent_start="mix")
+
+
+def test_non_saturating_loss_with_r1_trains_both_critics_and_logs(lite, tmp_path):
+    overrides = dict(QUICK, **COEF, adversarial_loss="non-saturating", r1_weight=2.0)
+    train("cpu-body", lite, tmp_path / "ns", steps=3, overrides=overrides)
+    records = [json.loads(x) for x in (tmp_path / "ns" / "log.jsonl").read_text().splitlines()]
+    last = [r for r in records if "loss/coef_critic" in r][-1]
+    # The logistic losses are positive (a Wasserstein estimate has no sign); R1 is >= 0.
+    for key in ("loss/wgan", "loss/coef_wgan", "loss/generator"):
+        assert last[key] > 0, key
+    assert last["loss/gp"] >= 0 and last["loss/coef_gp"] >= 0
+    wgan = tmp_path / "wgan"
+    train("cpu-body", lite, wgan, steps=3, overrides=dict(QUICK, **COEF))
+    a = read_checkpoint(tmp_path / "ns" / "checkpoint-last.pt")["coefficient_critic"]
+    b = read_checkpoint(wgan / "checkpoint-last.pt")["coefficient_critic"]
+    assert any(not torch.equal(a[k], b[k]) for k in a)  # the loss is not ignored
+
+
+def test_rank_ramp_starts_g_without_its_attribute_terms(lite, tmp_path):
+    from rank3dgan.training.steps import rank_ramp
+
+    cfg = TrainConfig(rank_ramp_steps=4)
+    assert [rank_ramp(cfg, s) for s in (0, 1, 4, 9)] == [0.0, 0.25, 1.0, 1.0]
+    assert rank_ramp(TrainConfig(), 0) == 1.0
+    # Step 0 of a ramped run is the step of a run whose attribute weights are all 0.
+    base = dict(QUICK, **COEF, coefficient_rank_weight=0.5, quantile_weight=1.0)
+    off = dict(base, rank_weight=0.0, coefficient_rank_weight=0.0, quantile_weight=0.0)
+    train("cpu-body", lite, tmp_path / "ramp", steps=1, overrides=dict(base, rank_ramp_steps=100))
+    train("cpu-body", lite, tmp_path / "off", steps=1, overrides=off)
+    train("cpu-body", lite, tmp_path / "on", steps=1, overrides=base)
+    ramp, zero, full = (
+        read_checkpoint(tmp_path / n / "checkpoint-last.pt")["generator"]
+        for n in ("ramp", "off", "on")
+    )
+    for name, value in ramp.items():
+        torch.testing.assert_close(value, zero[name], rtol=0, atol=1e-7, msg=name)
+    assert any(not torch.allclose(ramp[k], full[k]) for k in ramp)

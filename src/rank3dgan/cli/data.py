@@ -43,6 +43,7 @@ def _cmd_prepare(args: argparse.Namespace) -> int:
             chart_size=args.chart_size,
             source_options=options,
             overwrite=args.overwrite,
+            pair_gap=args.pair_gap,
             batch=args.batch,
             progress=progress,
         )
@@ -94,6 +95,13 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     prep.add_argument("--holdout", type=float, default=0.1, help="held-out fraction (0.1)")
     prep.add_argument(
         "--label-noise", type=float, default=0.0, help="fraction of training labels flipped"
+    )
+    prep.add_argument(
+        "--pair-gap",
+        type=float,
+        metavar="GAP",
+        help="draw pairs over the whole range, the two meshes at least GAP apart in the "
+        "attribute's quantiles (0 < GAP <= 0.5), instead of from its opposite ends",
     )
     prep.add_argument("--seed", type=int, default=0, help="random seed (0)")
     prep.add_argument("--chart-size", type=int, help="chart size recorded for training")

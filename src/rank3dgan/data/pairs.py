@@ -1,10 +1,13 @@
-"""Pairwise comparisons: sampling from opposite ends, holdout split, label noise.
+"""Pairwise comparisons: sampling from opposite ends or over the range, holdout split, noise.
 
 Labels follow the paper's multi-attribute ranking loss (eq. m-rank): per pair and attribute,
-1 = mesh i has more, 0 = i has less, −1 = not compared. Pairs are drawn from opposite ends of
-every ranked attribute where the data allow it (the paper's appendix samples all ranked
+1 = mesh i has more, 0 = i has less, −1 = not compared. By default pairs are drawn from opposite
+ends of every ranked attribute where the data allow it (the paper's appendix samples all ranked
 components at once), otherwise from opposite ends of one attribute. A small held-out split may
 allow fewer pairs than asked: it gets every pair it allows, and a `DatasetWarning` says so.
+With a minimum gap (`sample_range_pairs`, ``prepare --pair-gap``) pairs come from the whole
+range instead, the two meshes at least that far apart in the attribute's quantiles, so a ranker
+learns the order within the range and not only between its ends.
 """
 
 from __future__ import annotations
@@ -170,6 +173,71 @@ def sample_pairs(
     return out_i, out_j, label_pairs(attributes, out_i, out_j, compared)
 
 
+def sample_range_pairs(
+    attributes: np.ndarray,
+    candidates: np.ndarray,
+    n_pairs: int,
+    min_gap: float,
+    rng: np.random.Generator,
+    max_tries: int = 50,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Draw comparisons over the whole range, the meshes at least ``min_gap`` apart in quantile.
+
+    Quantiles are the candidates' ranks on each attribute, scaled to [0, 1]. For each pair an
+    attribute a is chosen uniformly, mesh i uniformly among the candidates, and j uniformly
+    among those at least ``min_gap`` from i in a's quantiles; the pair compares every attribute
+    on which the two are that far apart (so always a). Order is random; unordered pairs are
+    distinct unless ``max_tries`` draws find no new one.
+
+    Args:
+        attributes: (N, A) ground-truth values that set the labels (finite on the candidates).
+        candidates: (M,) mesh indices to draw from, M >= 2.
+        n_pairs: P.
+        min_gap: in (0, 0.5], so that every mesh has a partner.
+
+    Returns:
+        i (P,), j (P,) int64 and labels (P, A) int8.
+
+    Raises:
+        SourceError: a bad gap, fewer than 2 candidates, or a non-finite attribute value.
+    """
+    n_attr = attributes.shape[1]
+    if n_pairs == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, n_attr), np.int8)
+    if not 0.0 < min_gap <= 0.5:
+        raise SourceError(f"the pairs' minimum quantile gap must be in (0, 0.5], got {min_gap}")
+    m = len(candidates)
+    values = attributes[candidates]
+    if m < 2 or not np.isfinite(values).all():
+        raise SourceError(
+            f"cannot draw pairs over the range: it needs at least 2 meshes ({m}) with a known "
+            "value of every ranked attribute"
+        )
+    order = np.argsort(values, axis=0, kind="stable")  # (M, A): candidate positions by value
+    rank = np.empty_like(order)
+    np.put_along_axis(rank, order, np.arange(m)[:, None].repeat(n_attr, 1), axis=0)
+    quantile = rank / (m - 1)  # (M, A)
+    gap = int(np.ceil(min_gap * (m - 1) - 1e-9))  # rank distance of min_gap
+    seen: set[tuple[int, int]] = set()
+    out = np.empty((n_pairs, 2), np.int64)  # positions among the candidates
+    for p in range(n_pairs):
+        for _ in range(max_tries):
+            a = int(rng.integers(n_attr))
+            k = int(rng.integers(m))
+            below = max(0, rank[k, a] - gap + 1)  # ranks 0 .. rank - gap
+            above = max(0, m - (rank[k, a] + gap))  # ranks rank + gap .. m - 1
+            t = int(rng.integers(below + above))
+            partner = int(order[t if t < below else rank[k, a] + gap + (t - below), a])
+            key = (min(k, partner), max(k, partner))
+            if key not in seen:
+                break
+        seen.add(key)
+        out[p] = (k, partner) if rng.random() < 0.5 else (partner, k)
+    compared = np.abs(quantile[out[:, 0]] - quantile[out[:, 1]]) >= min_gap - 1e-9
+    i, j = candidates[out[:, 0]].astype(np.int64), candidates[out[:, 1]].astype(np.int64)
+    return i, j, label_pairs(attributes, i, j, compared)
+
+
 def all_drawable_pairs(
     ends: np.ndarray, attributes: np.ndarray, candidates: np.ndarray, rng: np.random.Generator
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -231,6 +299,7 @@ def make_pairs(
     holdout: float,
     label_noise: float,
     rng: np.random.Generator,
+    min_gap: float | None = None,
 ) -> Pairs:
     """Training and held-out comparisons: each among its own split of the meshes.
 
@@ -240,6 +309,8 @@ def make_pairs(
         mesh_split: (N,) uint8 from `split_meshes`.
         n_pairs: P in all; round(holdout * P) of them held out.
         label_noise: fraction of the training labels flipped.
+        min_gap: None draws from opposite ends (`sample_pairs`); a quantile gap draws over the
+            whole range (`sample_range_pairs`), in both splits.
 
     Returns:
         The pairs, training pairs first.
@@ -247,6 +318,15 @@ def make_pairs(
     n_hold = int(round(holdout * n_pairs))
     n_train = n_pairs - n_hold
     train, hold = np.flatnonzero(mesh_split == TRAIN), np.flatnonzero(mesh_split == HOLDOUT)
+    if min_gap is not None:
+        parts = [
+            sample_range_pairs(attributes, meshes, count, min_gap, rng)
+            for meshes, count in ((train, n_train), (hold, n_hold))
+        ]
+        i, j, labels = (np.concatenate(x) for x in zip(*parts, strict=True))
+        split = np.repeat(np.array([TRAIN, HOLDOUT], np.uint8), [n_train, n_hold])
+        labels, flipped = add_label_noise(labels, split == TRAIN, label_noise, rng)
+        return Pairs(i, j, labels, split, flipped)
     if n_train > 0 and not _two_ended(ends[train]).all():
         raise SourceError(
             f"cannot draw pairs: the training meshes ({len(train)}) do not cover both ends of "

@@ -42,6 +42,7 @@ def prepare_dataset(
     overwrite: bool = False,
     batch: int = 512,
     progress: Callable[[int, int], None] | None = None,
+    pair_gap: float | None = None,
 ) -> Dataset:
     """Build a dataset directory from a mesh source.
 
@@ -60,6 +61,9 @@ def prepare_dataset(
         overwrite: replace an existing `out_dir`.
         batch: meshes generated per step.
         progress: called as progress(done, total) after each batch.
+        pair_gap: draw the pairs over the whole range, the two meshes at least this far apart
+            in the attribute's quantiles (in (0, 0.5]; `sample_range_pairs`); None: from
+            opposite ends. Sources with their own pairs (a folder's CSV) refuse it.
 
     Returns:
         The written dataset, loaded and validated.
@@ -81,6 +85,8 @@ def prepare_dataset(
         raise SourceError(f"need at least 2 meshes, got {n_meshes}")
     if n_pairs is not None and n_pairs < 0:
         raise SourceError(f"number of pairs must be >= 0, got {n_pairs}")
+    if pair_gap is not None and not 0.0 < pair_gap <= 0.5:
+        raise SourceError(f"the pairs' minimum quantile gap must be in (0, 0.5], got {pair_gap}")
 
     seeds = np.random.SeedSequence(seed).spawn(3)
     rng_sample, rng_split, rng_pairs = (np.random.default_rng(s) for s in seeds)
@@ -109,6 +115,10 @@ def prepare_dataset(
         mesh_split = split_meshes(n, holdout, rng_split)
         dropped = 0
         if samples.pairs is not None:
+            if pair_gap is not None:
+                raise SourceError(
+                    f"source {name} brings its own comparisons; drop the pair gap (--pair-gap)"
+                )
             i, j, labels = samples.pairs
             if n_pairs is not None and n_pairs < len(i):
                 keep = np.sort(rng_pairs.choice(len(i), n_pairs, replace=False))
@@ -116,7 +126,8 @@ def prepare_dataset(
             pairs, dropped = split_given_pairs(i, j, labels, mesh_split, label_noise, rng_pairs)
         else:
             pairs = make_pairs(
-                samples.ends, attr, mesh_split, n_pairs, holdout, label_noise, rng_pairs
+                samples.ends, attr, mesh_split, n_pairs, holdout, label_noise, rng_pairs,
+                min_gap=pair_gap,
             )
 
         n_train = int((pairs.split == TRAIN).sum())
@@ -144,6 +155,7 @@ def prepare_dataset(
             "seed": seed,
             "holdout": holdout,
             "label_noise": label_noise,
+            "pairs_from": "ends" if pair_gap is None else f"range, quantile gap >= {pair_gap}",
             "chart_size": int(chart_size or template.chart_size),
             "structure": template.structure.to_json(),
             "sampling": samples.info,

@@ -3,6 +3,9 @@
 L_D = mean D(G(z, r)) - mean D(x) + lambda GP + L_rank(real pairs)
 L_G = -mean D(G(z, r)) + nu L_rank(G pairs, 1[r1 > r2])
 
+Beside WGAN-GP, the non-saturating logistic loss with an R1 penalty (Mescheder et al. 2018) is
+here for the distribution issue's ablation (``TrainConfig.adversarial_loss``).
+
 The rank loss is the logistic loss on score differences; with several attributes it is summed
 over attributes (paper eq. m-rank), each attribute averaged over the pairs compared on it.
 """
@@ -42,6 +45,49 @@ def wgan_generator_loss(fake_scores: Tensor) -> Tensor:
         Scalar loss.
     """
     return -fake_scores.mean()
+
+
+def nonsaturating_critic_loss(real_scores: Tensor, fake_scores: Tensor) -> Tensor:
+    """Logistic critic loss mean softplus(-D(x)) + mean softplus(D(G(z, r))) (Goodfellow et al.).
+
+    Args:
+        real_scores: D(x), shape (B,).
+        fake_scores: D(G(z, r)), shape (B',).
+
+    Returns:
+        Scalar loss.
+    """
+    return F.softplus(-real_scores).mean() + F.softplus(fake_scores).mean()
+
+
+def nonsaturating_generator_loss(fake_scores: Tensor) -> Tensor:
+    """Non-saturating generator loss mean softplus(-D(G(z, r))) = -mean log sigmoid(D(G)).
+
+    Args:
+        fake_scores: shape (B,).
+
+    Returns:
+        Scalar loss.
+    """
+    return F.softplus(-fake_scores).mean()
+
+
+def r1_penalty(
+    critic: Callable[..., Tensor], real: Tensor | Sequence[Tensor], weight: float
+) -> Tensor:
+    """R1 penalty weight / 2 * mean_b ||grad_x D(x_b)||^2 at the real inputs (Mescheder et al.).
+
+    Args:
+        critic: maps the inputs (positional) to scores (B,) or (B, 1).
+        real: real inputs, each (B, ...); a single tensor or a sequence.
+        weight: gamma.
+
+    Returns:
+        Scalar penalty, already multiplied by ``weight / 2``.
+    """
+    reals = (real,) if isinstance(real, Tensor) else tuple(real)
+    at_real = torch.zeros(reals[0].shape[0], device=reals[0].device, dtype=reals[0].dtype)
+    return gradient_penalty(critic, reals, reals, weight / 2, alpha=at_real, target=0.0)
 
 
 def gradient_penalty(

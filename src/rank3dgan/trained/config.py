@@ -24,6 +24,7 @@ class TrainingError(ValueError):
 
 
 NORMALIZATIONS = ("dataset", "residual", "per-mesh")
+ADVERSARIAL_LOSSES = ("wgan-gp", "non-saturating")
 
 
 @dataclass(frozen=True)
@@ -130,8 +131,15 @@ class TrainConfig:
     """GAN steps; overrides epochs when given."""
     n_critic: int = 1
     """Critic steps per generator step."""
+    adversarial_loss: str = "wgan-gp"
+    """The critics' adversarial loss (chart and coefficient critic alike): "wgan-gp" (the
+    paper's: Wasserstein with the gradient penalty ``gp_weight``) or "non-saturating" (the
+    logistic GAN loss, G minimising softplus(-D(G)), with an R1 penalty ``r1_weight`` / 2
+    E||grad D(x)||^2 on the real inputs; Mescheder et al. 2018)."""
     gp_weight: float = 10.0
     """lambda, weight of the WGAN-GP gradient penalty."""
+    r1_weight: float = 1.0
+    """gamma of the R1 penalty under ``adversarial_loss=non-saturating``."""
     rank_gp_weight: float = 0.0
     """Weight of a penalty mean ||grad_x rank(x_hat)||^2 on D's rank scores at the WGAN-GP
     interpolates (0: off, as the reference). It keeps the ranker from rising along directions
@@ -139,6 +147,10 @@ class TrainConfig:
     attribute)."""
     rank_weight: float = 1.0
     """nu, weight of the generated-pair rank loss in L_G (the real-pair loss in L_D has 1)."""
+    rank_ramp_steps: int = 0
+    """A schedule for nu: G's attribute terms (``rank_weight``, ``coefficient_rank_weight``
+    and ``quantile_weight``) grow linearly from 0 to their values over the first this many GAN
+    steps, so G first learns the distribution and then the slider (0: full from step 0)."""
     quantile_weight: float = 0.0
     """Weight in L_G of ``mean(((s(G(z, r)) - S((r + 1) / 2)) / sd)^2)``: s is the attribute
     scorer fitted on the training pairs before the GAN (:mod:`rank3dgan.trained.scorer`), S its
@@ -266,6 +278,16 @@ class TrainConfig:
             raise TrainingError(f"decoder_steps must be >= 0, got {self.decoder_steps}")
         if self.quantile_weight < 0:
             raise TrainingError(f"quantile_weight must be >= 0, got {self.quantile_weight}")
+        if self.adversarial_loss not in ADVERSARIAL_LOSSES:
+            raise TrainingError(
+                f"adversarial_loss must be one of {ADVERSARIAL_LOSSES}, got "
+                f"{self.adversarial_loss!r}"
+            )
+        if self.r1_weight < 0 or self.rank_ramp_steps < 0:
+            raise TrainingError(
+                f"r1_weight and rank_ramp_steps must be >= 0, got {self.r1_weight} and "
+                f"{self.rank_ramp_steps}"
+            )
         if self.least_change_weight > 0 and not self.pairs_share_z:
             raise TrainingError("least_change_weight needs pairs_share_z=true")
         if self.coefficient_rank_weight > 0 and self.coefficient_critic_weight <= 0:

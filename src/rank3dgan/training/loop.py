@@ -65,6 +65,7 @@ from rank3dgan.training.steps import (
     critic_inputs,
     generated_meshes,
     generator_step,
+    rank_ramp,
     update_ema,
 )
 from rank3dgan.training.steps import encoder_step as encoder_step_
@@ -424,7 +425,9 @@ def train(
         if Dc is not None:
             for _ in range(config.coefficient_critic_steps):
                 coef_logs = coefficient_critic_step(ctx, G, Dc, opt_c)
-        gen_logs = generator_step(ctx, G, D, Dc, opt_g, use_chart_critic)
+        gen_logs = generator_step(
+            ctx, G, D, Dc, opt_g, use_chart_critic, rank_ramp(config, step)
+        )
         update_ema(G_ema, G, min(config.ema_decay, (1 + step) / (10 + step)))
         step += 1
 

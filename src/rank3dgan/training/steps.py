@@ -26,6 +26,9 @@ from rank3dgan.models.latent_start import QUANTILE_CLIP
 from rank3dgan.models.losses import (
     generator_ranking_loss,
     gradient_penalty,
+    nonsaturating_critic_loss,
+    nonsaturating_generator_loss,
+    r1_penalty,
     ranking_loss,
     wgan_critic_loss,
     wgan_generator_loss,
@@ -99,6 +102,51 @@ def quantile_loss(scorer: AttributeScorer, verts: Tensor, r: Tensor) -> Tensor:
     return ((scorer.score(verts) - target) / spread).square().mean()
 
 
+def adversarial_critic_terms(
+    cfg: TrainConfig,
+    critic: Callable[..., Tensor],
+    real: tuple[Tensor, ...],
+    fake: tuple[Tensor, ...],
+    real_scores: Tensor,
+    fake_scores: Tensor,
+    alpha: Tensor,
+) -> tuple[Tensor, Tensor]:
+    """The critic's adversarial loss and its penalty under ``cfg.adversarial_loss``.
+
+    Args:
+        critic: inputs (positional, as ``real``) -> WGAN scores (B,), for the penalty.
+        real, fake: the critic's inputs, each (B, ...).
+        real_scores, fake_scores: (B,) its scores of them.
+        alpha: (B,) interpolation weights of the WGAN-GP penalty.
+
+    Returns:
+        The loss (Wasserstein or logistic) and the penalty (WGAN-GP or R1), scalars.
+    """
+    if cfg.adversarial_loss == "non-saturating":
+        return (
+            nonsaturating_critic_loss(real_scores, fake_scores),
+            r1_penalty(critic, real, cfg.r1_weight),
+        )
+    return (
+        wgan_critic_loss(real_scores, fake_scores),
+        gradient_penalty(critic, real, fake, cfg.gp_weight, alpha),
+    )
+
+
+def adversarial_generator_loss(cfg: TrainConfig, fake_scores: Tensor) -> Tensor:
+    """G's adversarial loss of the critic's (B,) scores under ``cfg.adversarial_loss``."""
+    if cfg.adversarial_loss == "non-saturating":
+        return nonsaturating_generator_loss(fake_scores)
+    return wgan_generator_loss(fake_scores)
+
+
+def rank_ramp(cfg: TrainConfig, step: int) -> float:
+    """The factor on G's attribute terms at GAN step ``step`` (``rank_ramp_steps``)."""
+    if cfg.rank_ramp_steps <= 0:
+        return 1.0
+    return min(1.0, step / cfg.rank_ramp_steps)
+
+
 def critic_inputs(out) -> tuple[Tensor, ...]:
     """The critic's inputs of a GeneratorOutput: its charts (and log-scales)."""
     return (out.charts,) if out.log_scale is None else (out.charts, out.log_scale)
@@ -123,9 +171,10 @@ def chart_critic_step(ctx: StepContext, G, D, opt: torch.optim.Optimizer) -> dic
         pairs = tuple(x[:0] for x in real)
     # One critic pass over real singles, generated singles and real pairs.
     out = D(*(torch.cat(parts) for parts in zip(real, fake, pairs, strict=True)))
-    loss_wgan = wgan_critic_loss(out.score[:b], out.score[b : 2 * b])
     alpha = torch.rand(b, generator=gen).to(dev)
-    loss_gp = gradient_penalty(lambda *x: D(*x).score, real, fake, cfg.gp_weight, alpha)
+    loss_wgan, loss_gp = adversarial_critic_terms(
+        cfg, lambda *x: D(*x).score, real, fake, out.score[:b], out.score[b : 2 * b], alpha
+    )
     loss = loss_wgan + loss_gp
     logs: dict[str, Tensor] = {"wgan": loss_wgan, "gp": loss_gp}
     if ctx.pairs and cfg.rank_gp_weight > 0:
@@ -160,9 +209,10 @@ def coefficient_critic_step(
     z, r = ctx.draw(b, gen)
     with torch.no_grad():
         fake = ctx.critic_view(G.coefficients(z, r))  # no charts: the critic does not read them
-    loss_wgan = wgan_critic_loss(Dc(real).score, Dc(fake).score)
     alpha = torch.rand(b, generator=gen).to(dev)
-    loss_gp = gradient_penalty(lambda x: Dc(x).score, real, fake, cfg.gp_weight, alpha)
+    loss_wgan, loss_gp = adversarial_critic_terms(
+        cfg, lambda x: Dc(x).score, (real,), (fake,), Dc(real).score, Dc(fake).score, alpha
+    )
     loss = loss_wgan + loss_gp
     logs = {"coef_wgan": loss_wgan, "coef_gp": loss_gp}
     if ctx.pairs:
@@ -176,7 +226,13 @@ def coefficient_critic_step(
 
 
 def generator_step(
-    ctx: StepContext, G, D, Dc, opt: torch.optim.Optimizer, use_chart_critic: bool
+    ctx: StepContext,
+    G,
+    D,
+    Dc,
+    opt: torch.optim.Optimizer,
+    use_chart_critic: bool,
+    attribute_scale: float = 1.0,
 ) -> dict[str, Tensor]:
     """One generator step: fool the critics and order generated pairs by r.
 
@@ -188,6 +244,7 @@ def generator_step(
         Dc: the coefficient critic or None.
         use_chart_critic: add the chart critic's WGAN and rank terms (every
             ``chart_critic_every`` steps).
+        attribute_scale: factor on the rank and quantile weights (:func:`rank_ramp`).
 
     Returns:
         ``{"generator"}`` and the terms that are on (``"rank_fake"``, ``"coef_generator"``,
@@ -209,25 +266,25 @@ def generator_step(
     r1, r2 = r[:half], r[half : 2 * half]
     if use_chart_critic:
         scored = D(*critic_inputs(out))
-        loss = loss + wgan_generator_loss(scored.score)
+        loss = loss + adversarial_generator_loss(cfg, scored.score)
         if ctx.num_attributes:
             logs["rank_fake"] = generator_ranking_loss(
                 scored.rank[:half], scored.rank[half : 2 * half], r1, r2
             )
-            loss = loss + cfg.rank_weight * logs["rank_fake"]
+            loss = loss + attribute_scale * cfg.rank_weight * logs["rank_fake"]
             logs.update(g_rank_1=scored.rank[:half], g_rank_2=scored.rank[half : 2 * half])
     if Dc is not None:
         scored = Dc(ctx.critic_view(out.coefficients))
-        logs["coef_generator"] = wgan_generator_loss(scored.score)
+        logs["coef_generator"] = adversarial_generator_loss(cfg, scored.score)
         loss = loss + cfg.coefficient_critic_weight * logs["coef_generator"]
         if ctx.num_attributes and cfg.coefficient_rank_weight > 0:
             logs["coef_rank_fake"] = generator_ranking_loss(
                 scored.rank[:half], scored.rank[half : 2 * half], r1, r2
             )
-            loss = loss + cfg.coefficient_rank_weight * logs["coef_rank_fake"]
+            loss = loss + attribute_scale * cfg.coefficient_rank_weight * logs["coef_rank_fake"]
     if cfg.quantile_weight > 0 and ctx.num_attributes:
         logs["quantile"] = ctx.quantile_loss(out.verts, r)
-        loss = loss + cfg.quantile_weight * logs["quantile"]
+        loss = loss + attribute_scale * cfg.quantile_weight * logs["quantile"]
     if cfg.least_change_weight > 0 and ctx.num_attributes:
         c = out.coefficients
         start_path = getattr(G, "start_path", None)  # a conditional start's own slider

@@ -34,7 +34,8 @@ def test_nonsaturating_losses_by_hand():
     def softplus(x):
         return math.log1p(math.exp(x))
 
-    critic = (softplus(-1.0) + softplus(2.0)) / 2 + (softplus(0.5) + softplus(0.0) + softplus(-1.0)) / 3
+    on_real = (softplus(-1.0) + softplus(2.0)) / 2
+    critic = on_real + (softplus(0.5) + softplus(0.0) + softplus(-1.0)) / 3
     assert nonsaturating_critic_loss(real, fake).item() == pytest.approx(critic)
     generator = -sum(math.log(1 / (1 + math.exp(-f))) for f in (0.5, 0.0, -1.0)) / 3
     assert nonsaturating_generator_loss(fake).item() == pytest.approx(generator)

@@ -126,7 +126,13 @@ def prepare_dataset(
             pairs, dropped = split_given_pairs(i, j, labels, mesh_split, label_noise, rng_pairs)
         else:
             pairs = make_pairs(
-                samples.ends, attr, mesh_split, n_pairs, holdout, label_noise, rng_pairs,
+                samples.ends,
+                attr,
+                mesh_split,
+                n_pairs,
+                holdout,
+                label_noise,
+                rng_pairs,
                 min_gap=pair_gap,
             )
 

@@ -425,9 +425,7 @@ def train(
         if Dc is not None:
             for _ in range(config.coefficient_critic_steps):
                 coef_logs = coefficient_critic_step(ctx, G, Dc, opt_c)
-        gen_logs = generator_step(
-            ctx, G, D, Dc, opt_g, use_chart_critic, rank_ramp(config, step)
-        )
+        gen_logs = generator_step(ctx, G, D, Dc, opt_g, use_chart_critic, rank_ramp(config, step))
         update_ema(G_ema, G, min(config.ema_decay, (1 + step) / (10 + step)))
         step += 1
 

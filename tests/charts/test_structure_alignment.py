@@ -86,3 +86,22 @@ def test_symmetry_groups(lib):
             np.testing.assert_allclose(to_np(symmetrize(p, kind, reduce)), to_np(p), atol=1e-12)
     with pytest.raises(ValueError, match="unknown chart kind"):
         orbit(x, "torus")
+
+
+def test_template_operators_are_built_once_per_template(sphere_mesh, sphere_structure):
+    from rank3dgan.charts import multichart
+
+    v, f = sphere_mesh
+    first = multichart.template_operators(v, f, sphere_structure, 16)
+    # The same template (another copy of it) comes back without flattening again.
+    assert multichart.template_operators(v.copy(), f.copy(), sphere_structure, 16) is first
+    fresh = build_chart_operators(v, f, sphere_structure, 16)
+    assert (first.sampling != fresh.sampling).nnz == 0 and (first.lift != fresh.lift).nnz == 0
+    # Another size or a moved vertex is another template.
+    assert multichart.template_operators(v, f, sphere_structure, 8).size == 8
+    moved = v.copy()
+    moved[0] *= 1.01
+    assert multichart.template_operators(moved, f, sphere_structure, 16) is not first
+    for size in range(2, 2 + 2 * multichart.TEMPLATE_CACHE_SIZE, 2):  # the oldest is dropped
+        multichart.template_operators(v, f, sphere_structure, 2 * size)
+    assert multichart.template_operators(v, f, sphere_structure, 16) is not first

@@ -121,7 +121,7 @@ def test_preset_trains_saves_resumes_and_generates(preset, datasets, tmp_path):
     assert verts.shape == (3, len(model.template_verts), 3) and torch.isfinite(verts).all()
     assert model.faces.max() < verts.shape[1]
     real = torch.from_numpy(np.asarray(model.template_verts, dtype=np.float32))[None]
-    z_e, r_e = model.encode(real)
+    z_e, r_e = model.encode(real, refine_steps=2)  # the refinement runs; its size is elsewhere
     assert z_e.shape == (1, 8) and r_e.shape == (1, a)
     assert model.rank(real).shape == (1, a)
     assert torch.equal(model.generate(z, r), charts)  # eval mode: deterministic

@@ -2,13 +2,18 @@
 
 :class:`ChartOperators` holds the operators of one template (mesh connectivity + rest shape)
 and is what training, generation and the CLI use. :func:`build_chart_operators` is the one call
-that makes them; :func:`mesh_charts` samples a mesh through its own flattening (meshes not in
-correspondence with a template).
+that makes them, and :func:`template_operators` the same call remembered per process (a dataset,
+its run and its checkpoint share one template: flattening anny-body's 26 charts takes seconds);
+:func:`mesh_charts` samples a mesh through its own flattening (meshes not in correspondence with
+a template).
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -191,6 +196,37 @@ def build_chart_operators(
         solver=flattener.backend,
         timings={"flatten": t1 - t0, "sample": t2 - t1, "lift": t3 - t2},
     )
+
+
+_TEMPLATE_OPERATORS: OrderedDict[str, ChartOperators] = OrderedDict()
+TEMPLATE_CACHE_SIZE = 4
+"""Templates whose operators :func:`template_operators` keeps (least recently used dropped)."""
+
+
+def template_operators(
+    verts: np.ndarray, faces: np.ndarray, structure: ChartStructure, size: int
+) -> ChartOperators:
+    """:func:`build_chart_operators` of a template, remembered per process.
+
+    The key is the template's content (vertices, faces, structure, size), so a call with the
+    same template returns the same (read-only by convention) operators without flattening
+    again. Args as :func:`build_chart_operators` (default solver and blending).
+    """
+    verts = np.ascontiguousarray(verts, dtype=np.float64)
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    digest = hashlib.sha256(verts.tobytes())
+    digest.update(faces.tobytes())
+    digest.update(json.dumps(structure.to_json(), sort_keys=True).encode())
+    digest.update(str(int(size)).encode())
+    key = digest.hexdigest()
+    if key in _TEMPLATE_OPERATORS:
+        _TEMPLATE_OPERATORS.move_to_end(key)
+        return _TEMPLATE_OPERATORS[key]
+    ops = build_chart_operators(verts, faces, structure, size)
+    _TEMPLATE_OPERATORS[key] = ops
+    while len(_TEMPLATE_OPERATORS) > TEMPLATE_CACHE_SIZE:
+        _TEMPLATE_OPERATORS.popitem(last=False)
+    return ops
 
 
 def mesh_charts(

@@ -247,7 +247,7 @@ def train_fcn(
     """
     import sys
 
-    from rank3dgan.charts.multichart import build_chart_operators
+    from rank3dgan.charts.multichart import template_operators
     from rank3dgan.data import load_dataset
     from rank3dgan.geometry.torch_ops import sample_charts, to_torch_sparse
 
@@ -261,7 +261,7 @@ def train_fcn(
     n = ds.chart_size
     if n % 4:
         raise EvaluationError(f"{ds.path}: chart size {n} is not divisible by 4")
-    ops = build_chart_operators(ds.template_verts, ds.faces, ds.structure, n)
+    ops = template_operators(ds.template_verts, ds.faces, ds.structure, n)
     labels_np = chart_pixel_labels(ops.sampling, ds.part_labels, n)  # (K, n, n)
     labels = torch.from_numpy(labels_np).to(device)
     w = to_torch_sparse(ops.sampling, device)

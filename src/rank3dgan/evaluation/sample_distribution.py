@@ -85,10 +85,10 @@ def template_mean_fid(
 ) -> dict[str, float]:
     """Mean-FID of generated and of other real meshes against held-out ones, on the charts
     W @ verts of the dataset's template (meshes (N, V, 3) in metres)."""
-    from rank3dgan.charts.multichart import build_chart_operators
+    from rank3dgan.charts.multichart import template_operators
     from rank3dgan.evaluation.frechet import mean_fid
 
-    ops = build_chart_operators(
+    ops = template_operators(
         dataset.template_verts, dataset.faces, dataset.structure, dataset.chart_size
     )
 

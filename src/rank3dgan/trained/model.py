@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from rank3dgan.charts.multichart import build_chart_operators
+from rank3dgan.charts.multichart import template_operators
 from rank3dgan.charts.normalize import ChartNormalizer
 from rank3dgan.charts.structure import ChartStructure
 from rank3dgan.geometry.torch_ops import lift_charts, sample_charts, to_torch_sparse
@@ -273,7 +273,7 @@ def load_checkpoint(
     template = state["template_verts"].numpy()
     faces = state["faces"].numpy()
     n = int(state["chart_size"])
-    ops = build_chart_operators(template, faces, structure, n)
+    ops = template_operators(template, faces, structure, n)
     sampling = to_torch_sparse(ops.sampling, device)
     basis = LinearBasis.from_state(state["basis"]) if state.get("basis") is not None else None
     generator, critic, encoder = build_networks(

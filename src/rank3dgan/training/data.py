@@ -10,7 +10,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from rank3dgan.charts.multichart import ChartOperators, build_chart_operators
+from rank3dgan.charts.multichart import ChartOperators, template_operators
 from rank3dgan.charts.normalize import ChartNormalizer
 from rank3dgan.data.dataset import Dataset
 from rank3dgan.data.pairs import HOLDOUT, TRAIN
@@ -42,7 +42,7 @@ class ChartData:
         self.dataset = dataset
         self.device = device
         self.chart_size = chart_size
-        self.operators = operators or build_chart_operators(
+        self.operators = operators or template_operators(
             dataset.template_verts, dataset.faces, dataset.structure, chart_size
         )
         self.sampling = to_torch_sparse(self.operators.sampling, device)  # W (K n^2, V)

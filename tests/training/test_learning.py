@@ -12,7 +12,7 @@ import torch
 from rank3dgan.training import load_checkpoint, read_checkpoint, train
 from rank3dgan.training.calibration import SliderCalibration, crossing, fit_calibration
 
-TINY_BASIS = dict(  # the cpu-body critic, small batches: ~1 min of one core for 150 steps
+TINY_BASIS = dict(  # the cpu-body critic on 16^2 charts, small batches
     generator_output="basis:16",
     mlp_widths=(32,),
     latent_dim=8,
@@ -32,6 +32,12 @@ TINY_BASIS = dict(  # the cpu-body critic, small batches: ~1 min of one core for
     # The chart critic's rank head is what evaluate's ranking accuracy reads: train it every
     # step here (the cpu presets do every 4th, over 1,200 steps).
     chart_critic_every=1,
+    # 16^2 charts instead of the preset's 32^2: the chart critic is most of a step's time, and
+    # the fixture's run took 235 s of the suite's critical path at 32^2 (one core, the other
+    # busy); at 16^2 every test below passes in a third of the time.
+    chart_size=16,
+    critic_widths=(32, 64, 128),
+    generator_widths=(128, 64, 32),
 )
 STEPS = 200
 """Measured with G at lr 4e-4: held-out rank accuracy 0.64 at step 100, 0.99 at step 150."""
@@ -62,7 +68,7 @@ def test_training_learns_to_rank_and_to_move_volume(learned, learning_data):
     assert report["ranking_accuracy"]["weight"]["accuracy"] > 0.8  # chance is 0.5
     control = report["control"]["weight"]
     assert control["effect_measure"] == "volume" and control["effect_trusted"]
-    # Measured +0.75 SD of volume after 200 steps (0.99 held-out rank accuracy).
+    # Measured +0.75 SD of volume after 200 steps at 32^2 charts (0.99 held-out rank accuracy).
     assert control["effect_sd"] > 0.4, control["effect_sd"]
     # The basis head keeps meshes in the data's span: within a few times the held-out meshes'
     # distance (measured 1.76 here after 200 steps on 180 training meshes; the chart head of

@@ -87,6 +87,7 @@ def evaluate_row(dataset_key: str, name: str, path: str, quick: bool, fcn: str |
     # (per-vertex for template-topology systems, Chamfer otherwise), with the real ceiling.
     net = load_fcn(fcn) if fcn else None
     distribution = distribution_report(model, dataset, samples=40 if quick else 300, fcn=net)
+    pieces = voxel_pieces(model, dataset, 40 if quick else 300) if kind == "voxel" else None
     return {
         "dataset": dataset_key,
         "system": name,
@@ -105,6 +106,7 @@ def evaluate_row(dataset_key: str, name: str, path: str, quick: bool, fcn: str |
         "mean_fid": (distribution["mean_fid"] or {}).get("generated"),
         "mean_fid_card": card_mean_fid(path) if kind == "rank3dgan" else None,
         "distribution": distribution,
+        "pieces": pieces,
         "evaluation_seconds": time.perf_counter() - start,
         "config": report["config"],
         "note": entry.get("note"),
@@ -164,6 +166,23 @@ def real_slopes(key: str, count: int = 200) -> dict[str, float]:
     return {k: v["real_slope"] for k, v in effect["leakage"].items()}
 
 
+def voxel_pieces(model, dataset, count: int) -> dict:
+    """One-piece fractions (largest face-connected part >= 90% of the occupied cells) of a
+    voxel baseline's random samples (seed 0, r uniform) and of as many held-out real meshes
+    voxelised on its grid (``benchmarks/voxel_pieces.py`` prints the same)."""
+    from rank3dgan.baselines.voxel import voxelize_all
+    from rank3dgan.evaluation.pieces import largest_part_share, one_piece_fraction
+
+    z = model.sample_latents(count, seed=0)
+    r = torch.rand(count, model.num_attributes, generator=torch.Generator().manual_seed(0))
+    generated = largest_part_share(model.occupancy(z, r * 2 - 1).cpu().numpy())
+    held = np.asarray(dataset.verts[np.flatnonzero(dataset.mesh_split == 1)[:count]], np.float64)
+    lo, hi = model.box_lo, model.box_hi
+    real = largest_part_share(voxelize_all(held, dataset.faces, lo, hi, model.resolution))
+    return {"generated": one_piece_fraction(generated), "real": one_piece_fraction(real),
+            "count": count}  # fmt: skip
+
+
 def table(rows: list[dict], slopes: dict[str, dict[str, float]] | None = None) -> str:
     out = []
     for key, spec in DATASETS.items():
@@ -174,7 +193,8 @@ def table(rows: list[dict], slopes: dict[str, dict[str, float]] | None = None) -
         out += [f"### {spec['title']}", ""]
         head = ["system", "effect (SD)", "measure", *[f"leak {x}" for x in leaks]]
         head += ["nearest real × (Chamfer mm)", "distance", "COV", "MMD mm", "1-NNA"]
-        head += ["nearest held-out × (mm)", "mean-FID", "train min", "ms / mesh", "MB"]
+        head += ["nearest held-out × (mm)", "mean-FID", "one piece", "train min", "ms / mesh"]
+        head += ["MB"]
         out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         ceilings: dict[str, dict] = {}
         for r in mine:
@@ -185,7 +205,9 @@ def table(rows: list[dict], slopes: dict[str, dict[str, float]] | None = None) -
                 f"{_fmt(near['ratio'])} ({near['generated_mm']:.1f} / {near['holdout_mm']:.1f})"
             ]
             cells += distribution_cells(r.get("distribution"), "generated")
-            cells += [_fmt(r.get("mean_fid"), ".3f"), _fmt(r["train_minutes"], ".1f")]
+            pieces = r.get("pieces") or {}
+            cells += [_fmt(r.get("mean_fid"), ".3f"), _fmt(pieces.get("generated"), ".2f")]
+            cells += [_fmt(r["train_minutes"], ".1f")]
             cells += [_fmt(r["generation_ms_per_mesh"], ".1f"), _fmt(r["size_mb"], ".1f")]
             out.append("| " + " | ".join(cells) + " |")
             if r.get("distribution"):
@@ -194,7 +216,9 @@ def table(rows: list[dict], slopes: dict[str, dict[str, float]] | None = None) -
             d = r["distribution"]
             cells = [f"real vs real ({distance})", "", "", *[""] * len(leaks), ""]
             cells += distribution_cells(d, "real")
-            cells += [_fmt((d.get("mean_fid") or {}).get("real"), ".3f"), "", "", ""]
+            real_pieces = next((x["pieces"]["real"] for x in mine if x.get("pieces")), None)
+            pieces = _fmt(real_pieces, ".2f") if distance != "per-vertex" else ""
+            cells += [_fmt((d.get("mean_fid") or {}).get("real"), ".3f"), pieces, "", "", ""]
             out.append("| " + " | ".join(cells) + " |")
         slope = (slopes or {}).get(key)
         if slope:
@@ -204,7 +228,7 @@ def table(rows: list[dict], slopes: dict[str, dict[str, float]] | None = None) -
                 "",
                 *[_fmt(abs(slope.get(x, np.nan))) for x in leaks],
             ]
-            out.append("| " + " | ".join(cells + [""] * 11) + " |")
+            out.append("| " + " | ".join(cells + [""] * 12) + " |")
         out.append("")
     return "\n".join(out)
 

@@ -26,6 +26,29 @@ SHIPPED = [
 CARDS = Path(__file__).resolve().parents[2] / "models" / "cards.json"
 
 
+@pytest.fixture(scope="module")
+def fresh_data(tmp_path_factory):
+    """name -> a dataset directory of 300 fresh meshes (seed 11, none the model saw) of the
+    model's source and attributes, prepared once per model for every test of this module."""
+    import json
+
+    from rank3dgan.data import prepare_dataset
+
+    made: dict[str, Path] = {}
+
+    def get(name: str) -> Path:
+        if name not in made:
+            card = json.loads(CARDS.read_text())[name]
+            made[name] = prepare_dataset(
+                card["source"], tmp_path_factory.mktemp("fresh") / "data", n_meshes=300,
+                n_pairs=60, holdout=0.2, seed=11, attributes=tuple(card["attributes"]),
+                source_options=card.get("source_options"),
+            ).path  # fmt: skip
+        return made[name]
+
+    return get
+
+
 def _shipped(name: str) -> Path:
     path = MODELS / name
     if not path.is_file():
@@ -45,20 +68,16 @@ def test_shipped_model_generates_a_sweep(name, attribute, tmp_path):
 
 
 @pytest.mark.parametrize("name", [n for n, _ in SHIPPED])
-def test_shipped_slider_meets_its_model_card_on_independent_measures(name, tmp_path):
+def test_shipped_slider_meets_its_model_card_on_independent_measures(name, fresh_data):
     """A quick ``evaluate`` (16 latents x 3 r) on freshly prepared data of the model's source:
     effect and leakage on independent measures match the card, within sampling error."""
     import json
 
-    from rank3dgan.data import prepare_dataset
     from rank3dgan.evaluation import EvalConfig, evaluate
 
     path = _shipped(name)
     card = json.loads(CARDS.read_text())[name]
-    data = prepare_dataset(
-        card["source"], tmp_path / "data", n_meshes=300, n_pairs=60, holdout=0.2, seed=11,
-        attributes=tuple(card["attributes"]), source_options=card.get("source_options"),
-    ).path  # fmt: skip
+    data = fresh_data(name)
     cfg = EvalConfig(n_samples=32, sweep_latents=16, sweep_steps=3, kid_subsets=2,
                      max_train_reference=240, fcn_steps=1, editing_meshes=0)  # fmt: skip
     report = evaluate(path, data, config=cfg)
@@ -104,25 +123,21 @@ def _distribution_met() -> list[str]:
 
 
 @pytest.mark.parametrize("name", _distribution_met())
-def test_shipped_random_samples_cover_the_data_as_the_card_says(name, tmp_path):
+def test_shipped_random_samples_cover_the_data_as_the_card_says(name, fresh_data):
     """COV and 1-NNA of 60 random samples against 60 fresh held-out meshes, per-vertex,
     through ``distribution_report`` (what benchmarks/diversity.py and compare.py use): each
     target the card reports as met holds within the sampling error of 60 meshes (0.05; the
     real-vs-real figures on these sets sit 0.03-0.08 from their 300-mesh values)."""
     import json
 
-    from rank3dgan.data import prepare_dataset
+    from rank3dgan.data import load_dataset
     from rank3dgan.evaluation.sample_distribution import distribution_report
     from rank3dgan.trained import load_checkpoint
 
     path = _shipped(name)
     card = json.loads(CARDS.read_text())[name]
     met = card["targets_met"]
-    data = prepare_dataset(
-        card["source"], tmp_path / "data", n_meshes=300, n_pairs=60, holdout=0.2, seed=12,
-        attributes=tuple(card["attributes"]), source_options=card.get("source_options"),
-    )  # fmt: skip
-    report = distribution_report(load_checkpoint(path), data, samples=60)
+    report = distribution_report(load_checkpoint(path), load_dataset(fresh_data(name)), samples=60)
     gen = report["generated"]
     if met.get("cov"):
         assert gen["cov"] >= card["targets"]["cov"] - 0.05, (gen, report["real"])
@@ -131,14 +146,14 @@ def test_shipped_random_samples_cover_the_data_as_the_card_says(name, tmp_path):
 
 
 @pytest.mark.parametrize(("name", "attribute"), SHIPPED)
-def test_shipped_model_edits_and_transfers(name, attribute, tmp_path):
+def test_shipped_model_edits_and_transfers(name, attribute, tmp_path, fresh_data):
     """The apps run on the shipped file, and the editing section (r* Spearman, transfer
     carried, edit --to) re-measured on fresh held-out meshes with the independent measures
     holds each editing target the card reports as met (within the sampling error of 4
     transfers and 6 edits)."""
     import json
 
-    from rank3dgan.data import prepare_dataset
+    from rank3dgan.data import load_dataset
     from rank3dgan.evaluation.editing_section import editing_report
     from rank3dgan.trained import load_checkpoint
 
@@ -150,10 +165,7 @@ def test_shipped_model_edits_and_transfers(name, attribute, tmp_path):
     moved = transfer(path, high, low, tmp_path / "moved.obj", attribute=attribute)
     assert np.isfinite(moved.verts).all() and moved.out.is_file()
     card = json.loads(CARDS.read_text())[name]
-    data = prepare_dataset(
-        card["source"], tmp_path / "data", n_meshes=200, n_pairs=60, holdout=0.2, seed=13,
-        attributes=tuple(card["attributes"]), source_options=card.get("source_options"),
-    )  # fmt: skip
+    data = load_dataset(fresh_data(name))
     model = load_checkpoint(path)
     report = editing_report(model, data, meshes=12, pairs=2, edits=2)
     # Through the real CLI: edit --to on a held-out mesh, judged by a ridge estimate fitted on

@@ -30,7 +30,7 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-def wait_for(condition, timeout: float = 20.0, what: str = "condition") -> None:
+def wait_for(condition, timeout: float = 60.0, what: str = "condition") -> None:
     end = time.monotonic() + timeout
     while not condition():
         if time.monotonic() > end:
@@ -60,7 +60,9 @@ def page(tmp_path):
             accept_downloads=True,
             viewport={"width": 1280, "height": 900},
         )
-        context.set_default_timeout(20_000)
+        # Headless Chromium renders WebGL in software: on two busy cores one key press on a
+        # slider took 1-3 s, the first up to 11 s (measured), so 20 s timed out in the suite.
+        context.set_default_timeout(60_000)
         yield context.new_page()
         context.close()
 

@@ -1,8 +1,13 @@
 """Loading the anny body model from a project cache.
 
-anny's first model build takes about a minute and writes ~830 MB of intermediate files; the models
-themselves need only their compact files (~75 MB for the two this project uses). So every model
-the project uses is built in one go, then the intermediate files are deleted.
+anny's first model build writes ~830 MB of intermediate files; the models themselves need only
+their compact files (~75 MB for the two this project uses). So every model the project uses is
+built in one go, then the intermediate files are deleted.
+
+Most of that build is anny reading its 1,136 blend-shape files, a line at a time in Python (245 s
+of a 290 s build, measured with anny 0.6.2). :func:`read_blend_shape` reads the same files in a
+few vectorised numpy calls and gives the same tensors, bit for bit; anny's build uses it (see
+:func:`_import_anny`), so a fresh machine builds in well under a minute.
 
 Rules from notes/anny.md: set ANNY_CACHE_DIR before importing anny; never use the topologies
 ``smpl``/``smplx`` (they download non-commercial data); use ``skinning_method="lbs"`` (the default
@@ -42,15 +47,68 @@ def cache_dir() -> Path:
     return repo / ".cache" / "anny"
 
 
+def read_blend_shape(filename, vertices_count: int, world_transformation, dtype):
+    """anny's ``load_blend_shape``, vectorised: one gzipped text file of ``index dx dy dz``
+    lines (decimetres) -> the (vertices_count, 3) offsets in anny's world frame.
+
+    The same result as anny's line-by-line reader, bit for bit: each number is parsed to a
+    float64 (numpy and Python's ``float`` both round correctly) and then cast to ``dtype``, and
+    a repeated index keeps its last line. Files that are not four numbers a line go to anny's
+    own reader, which raises what it raises.
+
+    Args:
+        filename: path of a ``.target.gz`` file.
+        vertices_count: the template's vertex count.
+        world_transformation: anny's transform (``.apply`` maps (V, 3) tensors).
+        dtype: the torch dtype of the result.
+
+    Returns:
+        Offsets, shape (vertices_count, 3).
+    """
+    import gzip
+
+    import torch
+    from anny.models import full_model
+
+    with gzip.open(filename, "rb") as archive:
+        text = archive.read()
+    lines = text.split(b"\n")
+    rows = sum(1 for line in lines if line.strip())
+    values = np.array(text.split(), dtype=np.float64)
+    if values.size != 4 * rows:
+        return full_model._anny_load_blend_shape(
+            filename, vertices_count, world_transformation, dtype
+        )
+    values = values.reshape(rows, 4)
+    index = values[:, 0].astype(np.int64)
+    if not (np.all(values[:, 0] == index) and index.min(initial=0) >= 0) or (
+        index.max(initial=-1) >= vertices_count
+    ):
+        return full_model._anny_load_blend_shape(
+            filename, vertices_count, world_transformation, dtype
+        )
+    offsets = np.zeros((vertices_count, 3), dtype=np.float64)
+    last = np.unique(index[::-1], return_index=True)[1]  # each index's last line
+    keep = len(index) - 1 - last
+    offsets[index[keep]] = values[keep, 1:]
+    blend_shape = torch.from_numpy(offsets).to(dtype)
+    return world_transformation.apply(blend_shape)
+
+
 def _import_anny():
-    """Import anny with its cache pointed at the project cache."""
+    """Import anny with its cache pointed at the project cache, and its blend-shape reader
+    replaced by :func:`read_blend_shape` (the same tensors, ~30x faster)."""
     if "anny" not in sys.modules:
         os.environ["ANNY_CACHE_DIR"] = str(cache_dir())
     import anny
     import anny.paths
+    from anny.models import full_model
 
     # Also when anny was imported first by someone else.
     anny.paths.set_anny_cache_path(str(cache_dir()))
+    if not hasattr(full_model, "_anny_load_blend_shape"):
+        full_model._anny_load_blend_shape = full_model.load_blend_shape
+        full_model.load_blend_shape = read_blend_shape
     return anny
 
 

@@ -82,14 +82,21 @@ class AttributeScorer:
         return user_of_quantile(self.quantile(verts))
 
     def level(self, quantile: Tensor) -> Tensor:
-        """The score at real-data quantiles (B, A) in [0, 1] -> (B, A)."""
+        """The score of the real (training) mesh at each quantile's rank: (B, A) in [0, 1] ->
+        (B, A).
+
+        The nearest rank, not an interpolation between neighbours: where the data has a gap
+        (anny-face's two-humped gender, age and fat), the two middle meshes lie on either side
+        of it and their mean is a score no real mesh has, so the median of a sorted sample
+        would send the slider's r = 0 (and ``edit --to 0``) into the gap. On continuous data
+        the two differ by less than one mesh's rank.
+        """
         out = torch.empty_like(quantile, dtype=torch.float64)
         n = self.sorted_scores.shape[1]
-        levels = np.linspace(0.0, 1.0, n)
         for a in range(len(self.names)):
             s = self.sorted_scores[a].double().cpu().numpy()
-            q = quantile[:, a].double().cpu().numpy()
-            out[:, a] = torch.from_numpy(np.interp(q, levels, s))
+            q = np.clip(quantile[:, a].double().cpu().numpy(), 0.0, 1.0)
+            out[:, a] = torch.from_numpy(s[np.floor(q * (n - 1) + 0.5).astype(np.int64)])
         return out.to(quantile)
 
     def to(self, device: torch.device | str) -> AttributeScorer:

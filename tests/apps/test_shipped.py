@@ -145,6 +145,10 @@ def test_shipped_random_samples_cover_the_data_as_the_card_says(name, fresh_data
         assert gen["one_nna"] <= card["targets"]["one_nna"] + 0.05, (gen, report["real"])
 
 
+_EDITING_REPORTS: dict[str, dict] = {}
+"""Model -> its editing report on the fresh data (the file runs on one worker)."""
+
+
 @pytest.mark.parametrize(("name", "attribute"), SHIPPED)
 def test_shipped_model_edits_and_transfers(name, attribute, tmp_path, fresh_data):
     """The apps run on the shipped file, and the editing section (r* Spearman, transfer
@@ -166,8 +170,10 @@ def test_shipped_model_edits_and_transfers(name, attribute, tmp_path, fresh_data
     assert np.isfinite(moved.verts).all() and moved.out.is_file()
     card = json.loads(CARDS.read_text())[name]
     data = load_dataset(fresh_data(name))
-    model = load_checkpoint(path)
-    report = editing_report(model, data, meshes=12, pairs=2, edits=2)
+    if name not in _EDITING_REPORTS:  # every attribute's, once per model
+        _EDITING_REPORTS[name] = editing_report(load_checkpoint(path), data, meshes=12, pairs=2,
+                                                edits=2)  # fmt: skip
+    report = _EDITING_REPORTS[name]
     # Through the real CLI: edit --to on a held-out mesh, judged by a ridge estimate fitted on
     # the fresh training meshes (where among them the edited mesh's estimate lands).
     from rank3dgan.apps.meshio import read_mesh, write_mesh

@@ -38,6 +38,14 @@ def host(arms, tmp_path_factory):
     return load_checkpoint(train("cpu-body", arms.path, run, 2, overrides=overrides))
 
 
+@pytest.fixture(scope="module")
+def quick_fcn(arms):
+    """One 1-step chart FCN for both evaluations (the mean-FID is not what they test)."""
+    from rank3dgan.evaluation.fcn import train_fcn
+
+    return train_fcn(arms.path, None, steps=CFG.fcn_steps)[0]
+
+
 def _lowest_arms(arms) -> torch.Tensor:
     """The 20 training meshes with the lowest arms, (20, V, 3)."""
     train = np.flatnonzero(arms.mesh_split == 0)
@@ -83,18 +91,20 @@ def _arm_length_row(report):
     return control, control["leakage"]["arm_length"]
 
 
-def test_a_rigid_raise_keeps_the_arm_length(host, arms):
+def test_a_rigid_raise_keeps_the_arm_length(host, arms, quick_fcn):
     base = _lowest_arms(arms)
 
     def rigid(z, r):
         pick = base[(z[:, 0].abs() * 1e4).long() % len(base)]
         return _raised(pick, arms, (r[:, 0] + 1) * 0.4)  # 0 to 46 degrees
 
-    control, row = _arm_length_row(evaluate(planted_model(host, rigid), arms.path, config=CFG))
+    control, row = _arm_length_row(
+        evaluate(planted_model(host, rigid), arms.path, quick_fcn, config=CFG)
+    )
     assert abs(row["effect_sd"]) < 0.02 * control["effect_sd"], row
 
 
-def test_a_linear_blend_of_two_poses_shortens_the_arm(host, arms):
+def test_a_linear_blend_of_two_poses_shortens_the_arm(host, arms, quick_fcn):
     base = _lowest_arms(arms)
     high = _raised(base, arms, torch.full((len(base),), 1.6))  # the same bodies, 92 degrees up
 
@@ -103,7 +113,9 @@ def test_a_linear_blend_of_two_poses_shortens_the_arm(host, arms):
         t = ((r[:, 0] + 1) / 4)[:, None, None]  # 0 to halfway
         return base[i] + t * (high[i] - base[i])
 
-    control, row = _arm_length_row(evaluate(planted_model(host, blend), arms.path, config=CFG))
+    control, row = _arm_length_row(
+        evaluate(planted_model(host, blend), arms.path, quick_fcn, config=CFG)
+    )
     slope = row["effect_sd"] / control["effect_sd"]  # arm-length SDs per SD of arm angle
     # Halfway along a 92-degree chord, the shoulder-elbow-wrist path is cos(46 deg) = 0.69 of
     # the arm: far shorter than real raised arms (real slope about -0.25).

@@ -38,6 +38,14 @@ def host_model(planted_data, tmp_path_factory):
     return load_checkpoint(train("cpu-body", planted_data, run, 2, overrides=overrides))
 
 
+@pytest.fixture(scope="module")
+def quick_fcn(planted_data):
+    """One 1-step chart FCN for both evaluations (the mean-FID is not what they test)."""
+    from rank3dgan.evaluation.fcn import train_fcn
+
+    return train_fcn(planted_data, None, steps=CFG.fcn_steps)[0]
+
+
 def _train_verts(data):
     from rank3dgan.data import load_dataset
 
@@ -52,7 +60,7 @@ def _base(z, verts):
     return verts[idx]
 
 
-def test_a_size_only_slider_fails_the_leakage_target(host_model, planted_data):
+def test_a_size_only_slider_fails_the_leakage_target(host_model, planted_data, quick_fcn):
     _, verts, _ = _train_verts(planted_data)
 
     def scaled(z, r):
@@ -60,7 +68,7 @@ def test_a_size_only_slider_fails_the_leakage_target(host_model, planted_data):
         centre = base.mean(1, keepdim=True)
         return centre + (base - centre) * (1 + 0.1 * r[:, :1, None])
 
-    report = evaluate(planted_model(host_model, scaled), planted_data, config=CFG)
+    report = evaluate(planted_model(host_model, scaled), planted_data, quick_fcn, config=CFG)
     control = report["control"]["weight"]
     assert control["effect_measure"] == "volume" and control["effect_sd"] > 0.5
     # Height moves as much as volume does, in real SDs: leakage far above 0.1.
@@ -69,7 +77,9 @@ def test_a_size_only_slider_fails_the_leakage_target(host_model, planted_data):
     assert report["targets"]["leakage[weight -> height]"]["met"] is False
 
 
-def test_a_slider_along_the_weight_direction_passes_with_no_leakage(host_model, planted_data):
+def test_a_slider_along_the_weight_direction_passes_with_no_leakage(
+    host_model, planted_data, quick_fcn
+):
     ds, verts, params = _train_verts(planted_data)
     names = list(ds.meta["param_names"])
     x = np.c_[np.ones(len(params)), params]  # (N, 1 + Q)
@@ -79,7 +89,7 @@ def test_a_slider_along_the_weight_direction_passes_with_no_leakage(host_model, 
     def heavier(z, r):
         return _base(z, verts) + 0.4 * r[:, :1, None] * weight_dir.reshape(1, -1, 3)
 
-    report = evaluate(planted_model(host_model, heavier), planted_data, config=CFG)
+    report = evaluate(planted_model(host_model, heavier), planted_data, quick_fcn, config=CFG)
     control = report["control"]["weight"]
     assert control["effect_sd"] > 1.0
     assert control["leakage"]["height"]["leakage"] < 0.05

@@ -39,6 +39,7 @@ QUICK = dict(
     checkpoint_every=2,
     sample_count=1,
     sweep_points=2,
+    calibration_codes=4,  # the chart heads decode every code: 64 took 41 s of a 47 s test
 )
 WIDTHS = {  # chart size -> (G widths, D widths), a few thousand parameters
     32: ((8, 8, 8, 8), (8, 8, 8, 8)),

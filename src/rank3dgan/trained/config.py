@@ -89,6 +89,9 @@ class TrainConfig:
     scorer: :mod:`rank3dgan.trained.editing`) or "score"
     (round two: a linear map onto where the critic's median rank score spans the real 2nd-98th
     percentiles)."""
+    calibration_codes: int = 64
+    """Codes z per value of G's r when the calibration measures G's median score (41 values of
+    r per attribute). Fewer is faster and noisier: a chart-head G decodes every one of them."""
     snapshot_every: int = 0
     """Also keep a copy of the checkpoint every this many GAN steps, as
     ``checkpoint-step-NNNNNNN.pt`` (0: never), to evaluate along the way."""
@@ -245,7 +248,7 @@ class TrainConfig:
             raise TrainingError(f"snapshot_every must be >= 0, got {self.snapshot_every}")
         if not self.residual_std > 0:
             raise TrainingError(f"residual_std must be > 0, got {self.residual_std}")
-        for name in ("batch_size", "n_critic", "sample_count", "sweep_points"):
+        for name in ("batch_size", "n_critic", "sample_count", "sweep_points", "calibration_codes"):
             if getattr(self, name) < 1:
                 raise TrainingError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.batch_size < 2:

@@ -62,7 +62,7 @@ def fit_slider(
     """Scorer and calibration of a trained G.
 
     Args:
-        config: the run's TrainConfig (``calibration_scale``, seed).
+        config: the run's TrainConfig (``calibration_scale``, ``calibration_codes``, seed).
         dataset: its dataset.
         attributes: the ranked attributes, in r's order.
         latent_dim: z's dimension.
@@ -77,9 +77,14 @@ def fit_slider(
     """
     scorer = dataset_scorer(dataset, attributes).to(device)
     if config.calibration_scale == "quantile":
-        cal, record = fit_quantile_calibration(meshes, scorer, latent_dim, device, seed=config.seed)
+        cal, record = fit_quantile_calibration(
+            meshes, scorer, latent_dim, device, count=config.calibration_codes, seed=config.seed
+        )
     else:
-        cal, record = fit_calibration(rank_score, real_rank_scores(), latent_dim, seed=config.seed)
+        cal, record = fit_calibration(
+            rank_score, real_rank_scores(), latent_dim, count=config.calibration_codes,
+            seed=config.seed,
+        )  # fmt: skip
     return cal, record, scorer
 
 

@@ -267,3 +267,40 @@ def test_rank_ramp_starts_g_without_its_attribute_terms(lite, tmp_path):
     for name, value in ramp.items():
         torch.testing.assert_close(value, zero[name], rtol=0, atol=1e-7, msg=name)
     assert any(not torch.allclose(ramp[k], full[k]) for k in ramp)
+
+
+def test_calibration_codes_is_how_many_codes_the_calibration_measures(lite, tmp_path, capsys,
+                                                                     monkeypatch):  # fmt: skip
+    args = ["train", "--preset", "cpu-body", "--data", str(lite), "--out", str(tmp_path / "d"),
+            "--dry-run", "--set", "calibration_codes=5"]  # fmt: skip
+    assert cli_main(args) == 0
+    assert json.loads(capsys.readouterr().out)["config"]["calibration_codes"] == 5
+    with pytest.raises(TrainingError, match="calibration_codes must be >= 1"):
+        TrainConfig(calibration_codes=0)
+    # A short run: the slider's calibration draws that many codes for each value of G's r.
+    from rank3dgan.training import slider
+
+    seen = []
+    real = slider.fit_quantile_calibration
+
+    def spy(meshes, scorer, latent_dim, device="cpu", count=64, **kw):
+        seen.append(count)
+        calls = []
+
+        def counting(z, r):
+            calls.append(len(z))
+            return meshes(z, r)
+
+        out = real(counting, scorer, latent_dim, device, count=count, **kw)
+        seen.append(set(calls))
+        return out
+
+    monkeypatch.setattr(slider, "fit_quantile_calibration", spy)
+    train(
+        "cpu-body",
+        lite,
+        tmp_path / "r",
+        steps=1,
+        overrides={**QUICK, "calibrate": True, "calibration_codes": 3},
+    )
+    assert seen == [3, {3}]

@@ -141,10 +141,19 @@ def test_conditional_mixture_draws_the_cluster_and_the_line_the_score_asks_for()
         assert float((out[:, 0] - cluster).abs().max()) < 0.6
         assert abs(float(out[:, 0].std()) - 0.1) < 0.01
         u = min(max((r + 1) / 2, 0.02), 0.98)
-        level = np.interp(u, grid, np.quantile(s[:, 0].numpy(), grid))
+        level = np.interp(u, grid, np.quantile(s[:, 0].numpy(), grid, method="nearest"))
         assert abs(float(out[:, 1].mean()) - 2 * level) < 0.03
+    # At r = 0 (the median) the start is at a real mesh's score, not in the gap between the
+    # humps (which the interpolated median is), and every draw is in a cluster.
+    median = float(start.scores_at(torch.zeros(1, 1), 1)[0, 0])
+    assert float((s[:, 0] - median).abs().min()) < 1e-5
+    gap = (float(s[~high, 0].max()), float(s[high, 0].min()))
+    assert not gap[0] < median < gap[1], (median, gap)
+    out = start(torch.randn(3000, 3, generator=gen), torch.zeros(3000, 1))
+    assert float((out[:, 0].abs() < 2).float().mean()) == 0.0
     out = start(torch.randn(6000, 3, generator=gen), torch.rand(6000, 1, generator=gen) * 2 - 1)
-    assert abs(float((out[:, 0] > 0).float().mean()) - 0.5) < 0.03
+    # The clusters' own weights (0.476 high here; the clip at 2% / 98% is symmetric).
+    assert abs(float((out[:, 0] > 0).float().mean()) - float(high.float().mean())) < 0.02
     assert float((out[:, 0].abs() < 2).float().mean()) < 0.001
 
 

@@ -14,7 +14,8 @@ the real coefficients and the GAN learns the correction. The starts:
 - ``conditional``: the real coefficients' least-squares line on the attributes' real scores
   s (their linear scorer's, standardised), plus each residual through its real quantile
   function: ``start(z, r) = a + S(u) B + Q_res(Phi(z))``, S the training scores' quantile
-  function at ``u = (r + 1) / 2`` (clipped to [0.02, 0.98], as the quantile loss clips it).
+  function at ``u = (r + 1) / 2`` (clipped to [0.02, 0.98], as the quantile loss clips it;
+  linear between 129 levels, each a real mesh's score, so r = 0 starts at the median mesh).
   The scorer is linear in the coefficients, so the start's score at r is exactly the real
   score at quantile u: G starts with the slider the quantile loss asks for, and where the
   real scores are two-humped (anny's gender, whose phenotype has no meshes between the
@@ -258,7 +259,11 @@ class LatentStart(nn.Module):
                 s = (s - s.mean(0)) / s.std(0).clamp_min(1e-12)
                 design[:, 1:] = s
                 levels = torch.linspace(0, 1, MARGINAL_LEVELS, dtype=torch.float64)
-                self.score_levels.copy_(torch.quantile(s, levels, dim=0).T.float())
+                # Each level a real mesh's score (the nearest rank): with two humps, the
+                # median by interpolation is the middle of the gap, a score no mesh has, and
+                # r = 0 would start G there (anny-face's gender, age and fat).
+                nearest = torch.quantile(s, levels, dim=0, interpolation="nearest")
+                self.score_levels.copy_(nearest.T.float())
             if self.components:
                 return self._fit_conditional_mixture(x, design[:, 1:], seed)
             coef = torch.linalg.lstsq(design, x).solution  # (1 + A, m)

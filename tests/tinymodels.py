@@ -20,6 +20,7 @@ TINY = dict(
     checkpoint_every=100,
     sample_count=1,
     sweep_points=2,
+    calibration_codes=16,  # the preset measures 1,024 codes per r: ~40 s per attribute
     generator_widths=(8, 8, 8, 8),
     critic_widths=(8, 8, 8, 8),
     # An untrained 8-channel G outputs values of ~0.5, not the ~0.06 of the preset's widths: at

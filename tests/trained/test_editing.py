@@ -37,7 +37,8 @@ def planted(lite, tmp_path_factory):
 
     overrides = dict(generator_output="basis:8", mlp_widths=(8,), latent_dim=8,
                      critic_widths=(8, 8, 8, 8), batch_size=4, pair_batch_size=2,
-                     encoder_steps=0, eval_every=1000, sample_every=0)  # fmt: skip
+                     encoder_steps=0, eval_every=1000, sample_every=0,
+                     calibration_codes=8)  # fmt: skip
     run = tmp_path_factory.mktemp("editing") / "run"
     host = load_checkpoint(train("cpu-body", lite.path, run, 2, overrides=overrides))
     assert host.on_quantile_scale  # the preset's slider is on the quantile scale

@@ -304,3 +304,14 @@ def test_calibration_codes_is_how_many_codes_the_calibration_measures(lite, tmp_
         overrides={**QUICK, "calibrate": True, "calibration_codes": 3},
     )
     assert seen == [3, {3}]
+    # `rank3dgan calibrate --codes N` refits with N codes and stores the choice.
+    seen.clear()
+    ckpt, out = tmp_path / "r" / "checkpoint-last.pt", tmp_path / "recalibrated.pt"
+    args = ["calibrate", str(ckpt), str(out), "--data", str(lite)]
+    assert cli_main([*args, "--codes", "7"]) == 0
+    assert seen == [7, {7}]
+    assert read_checkpoint(out)["config"]["calibration_codes"] == 7
+    capsys.readouterr()
+    assert cli_main([*args, "--codes", "0", "--overwrite"]) != 0
+    assert "codes must be >= 1" in capsys.readouterr().err
+    assert read_checkpoint(out)["config"]["calibration_codes"] == 7  # left as it was

@@ -29,6 +29,7 @@ TINY_BASIS = dict(  # the cpu-body critic on 16^2 charts, small batches
     sample_count=2,
     sweep_points=3,
     calibrate=True,
+    calibration_codes=64,  # measured on 64 codes, as before the preset went to 1,024
     # The chart critic's rank head is what evaluate's ranking accuracy reads: train it every
     # step here (the cpu presets do every 4th, over 1,200 steps).
     chart_critic_every=1,

@@ -37,7 +37,9 @@ def _cmd_export(args: argparse.Namespace) -> int:
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from rank3dgan.training.slider import recalibrate
 
-    record = recalibrate(args.checkpoint, args.data, args.out, args.scale, args.overwrite)
+    record = recalibrate(
+        args.checkpoint, args.data, args.out, args.scale, args.overwrite, args.codes
+    )
     reached = [f"{a['reached']:.2f}" for a in record["attributes"] if "reached" in a]
     note = f"; share of the real quantile range G reaches: {', '.join(reached)}" if reached else ""
     print(f"wrote {record['out']} ({args.scale} scale{note})")
@@ -59,6 +61,12 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     cal.add_argument("out", help="the .pt file to write")
     cal.add_argument("--data", required=True, help="the dataset the model was trained on")
     cal.add_argument("--scale", default="quantile", choices=("quantile", "score"))
+    cal.add_argument(
+        "--codes",
+        type=int,
+        help="latent codes per traced r (default: the checkpoint's"
+        " calibration_codes; more place the slider's ends more precisely)",
+    )
     cal.add_argument("--overwrite", action="store_true", help="replace an existing out")
     cal.set_defaults(func=_cmd_calibrate)
 

@@ -89,9 +89,13 @@ class TrainConfig:
     scorer: :mod:`rank3dgan.trained.editing`) or "score"
     (round two: a linear map onto where the critic's median rank score spans the real 2nd-98th
     percentiles)."""
-    calibration_codes: int = 64
+    calibration_codes: int = 1024
     """Codes z per value of G's r when the calibration measures G's median score (41 values of
-    r per attribute). Fewer is faster and noisier: a chart-head G decodes every one of them."""
+    r per attribute). Near the slider's ends real scores are sparse, so the median's error is a
+    large error in quantile: the ends' mean quantile error is 0.022-0.030 with 64 codes, 0.012-
+    0.015 with 256 and 0.004-0.005 with 1024, about 40 s per attribute on one thread for a
+    basis-head G (``benchmarks/results/calibration_codes_body_weight_gender.json``). Fewer is
+    faster and noisier: a chart-head G decodes every one of them."""
     snapshot_every: int = 0
     """Also keep a copy of the checkpoint every this many GAN steps, as
     ``checkpoint-step-NNNNNNN.pt`` (0: never), to evaluate along the way."""

@@ -90,7 +90,7 @@ def fit_slider(
 
 def recalibrate(
     checkpoint: str | os.PathLike, data_dir: str | os.PathLike, out: str | os.PathLike,
-    scale: str = "quantile", overwrite: bool = False,
+    scale: str = "quantile", overwrite: bool = False, codes: int | None = None,
 ) -> dict:  # fmt: skip
     """Refit the scorer and the slider calibration of a trained checkpoint on its dataset.
 
@@ -100,6 +100,10 @@ def recalibrate(
         out: the new checkpoint (written atomically; the input is left as it is).
         scale: "quantile" or "score" (see the module).
         overwrite: replace an existing ``out``.
+        codes: latent codes whose median score the calibration traces at each r (None: the
+            checkpoint's ``calibration_codes``). The median of the score's real quantile is
+            steep near the slider's ends, where real meshes are few, so more codes place the
+            ends more precisely; the choice is stored in the new checkpoint's config.
 
     Returns:
         The calibration record, with ``"out"``.
@@ -131,7 +135,12 @@ def recalibrate(
             f"({dataset.verts.shape[1]} vs {len(model.template_verts)} vertices); give the "
             "dataset the model was trained on"
         )
-    config = dataclasses.replace(model.config, calibrate=True, calibration_scale=scale)
+    if codes is not None and codes < 1:
+        raise TrainingError(f"codes must be >= 1, got {codes}")
+    config = dataclasses.replace(
+        model.config, calibrate=True, calibration_scale=scale,
+        calibration_codes=model.config.calibration_codes if codes is None else codes,
+    )  # fmt: skip
     attributes = model.attribute_names
     if not attributes:
         raise TrainingError(f"{checkpoint}: an unconditional model has no slider to calibrate")

@@ -1,7 +1,7 @@
 """Where a several-attribute model's sweeps leave the data (the editing issue's face plane).
 
     python benchmarks/sweep_slices.py --checkpoint models/face-age-gender-cpu.pt \
-        --data data/face-ag [--latents 16 --steps 7]
+        --data data/face-ag [--latents 16 --steps 7 --hold -0.1 0.1]
 
 ``evaluate`` sweeps one slider with the others at r = 0, their median. This script asks whether
 that slice is sparse in the real data or the model's own failure, and prints one JSON object:
@@ -11,8 +11,8 @@ that slice is sparse in the real data or the model's own failure, and prints one
   and for the held-out meshes whose other attributes lie within 0.15 of their median quantile
   (the slice ``evaluate``'s sweeps hold);
 - ``model``: per attribute, the sweep's mean nearest-real ratio (and its ends') with the other
-  sliders at 0 (``evaluate``'s sweep) and at a uniform random r per latent, held along the
-  sweep (a random sample's slider moved).
+  sliders at 0 (``evaluate``'s sweep), at a uniform random r per latent, held along the
+  sweep (a random sample's slider moved), and at each ``--hold`` value.
 
 Per-vertex distances; one thread.
 """
@@ -42,6 +42,10 @@ def main() -> None:
     parser.add_argument("--latents", type=int, default=16)
     parser.add_argument("--steps", type=int, default=7)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--hold", type=float, nargs="*", default=[],
+        help="also sweep with the other sliders held at each of these r (e.g. -0.1 0.1)",
+    )  # fmt: skip
     args = parser.parse_args()
     torch.set_num_threads(1)
 
@@ -73,11 +77,13 @@ def main() -> None:
     zz = z.repeat_interleave(k, 0)
     sweep_r = torch.linspace(-1.0, 1.0, k).repeat(m)
     out = {}
-    for mode in ("median", "random"):
+    for mode in ("median", "random", *args.hold):
         g = torch.Generator().manual_seed(args.seed + 5)
         for a, name in enumerate(model.attribute_names):
             if mode == "median":
                 r = torch.zeros(m * k, model.num_attributes)
+            elif isinstance(mode, float):
+                r = torch.full((m * k, model.num_attributes), mode)
             else:
                 r = torch.rand(m, model.num_attributes, generator=g) * 2 - 1
                 r = r.repeat_interleave(k, 0)
@@ -85,7 +91,8 @@ def main() -> None:
             with torch.no_grad():
                 meshes = model.meshes(zz.to(model.device), r.to(model.device)).cpu().numpy()
             near = mesh_distances(meshes, ref).min(axis=1).reshape(m, k) / unit
-            out.setdefault(name, {})[f"others_{mode}"] = {
+            key = f"others_at_{mode:+.2f}" if isinstance(mode, float) else f"others_{mode}"
+            out.setdefault(name, {})[key] = {
                 "sweep": round(float(near.mean()), 3),
                 "ends": round(float(near[:, [0, -1]].mean()), 3),
             }

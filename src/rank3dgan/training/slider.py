@@ -124,6 +124,8 @@ def recalibrate(
         raise TrainingError(f"{out} exists; choose another --out or pass --overwrite")
     if scale not in ("quantile", "score"):
         raise TrainingError(f"scale must be 'quantile' or 'score', got {scale!r}")
+    if codes is not None and codes < 1:
+        raise TrainingError(f"codes must be >= 1, got {codes}")
     state = read_checkpoint(checkpoint, "cpu")
     model = load_checkpoint(checkpoint, calibrated=False)
     dataset = load_dataset(data_dir)
@@ -135,8 +137,6 @@ def recalibrate(
             f"({dataset.verts.shape[1]} vs {len(model.template_verts)} vertices); give the "
             "dataset the model was trained on"
         )
-    if codes is not None and codes < 1:
-        raise TrainingError(f"codes must be >= 1, got {codes}")
     config = dataclasses.replace(
         model.config, calibrate=True, calibration_scale=scale,
         calibration_codes=model.config.calibration_codes if codes is None else codes,

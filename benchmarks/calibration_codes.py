@@ -47,12 +47,13 @@ def main() -> None:
     )
     out: dict = {"checkpoint": args.checkpoint, "check_latents": args.check}
     out["attributes"] = {name: {} for name in attributes}
+    meshes = model.generator_meshes
     for codes in args.codes:
         rows = {name: {"low": [], "high": [], "seconds": []} for name in attributes}
         for seed in args.seeds:
             t0 = time.perf_counter()
             cal, _ = fit_quantile_calibration(
-                model.generator_meshes, scorer, model.latent_dim, model.device, count=codes,
+                meshes, scorer, model.latent_dim, model.device, count=codes,
                 seed=seed,
             )  # fmt: skip
             seconds = time.perf_counter() - t0
@@ -61,12 +62,11 @@ def main() -> None:
                     r = torch.zeros(args.check, len(attributes))
                     r[:, a] = cal.model[a][end]
                     with torch.no_grad():
-                        meshes = model.generator_meshes
                         s = torch.cat([
                             scorer.score(meshes(z_check[i : i + 512], r[i : i + 512]))
                             for i in range(0, args.check, 512)
                         ])  # fmt: skip
-                    median = s.median(dim=0).values[None].expand(1, len(attributes)).contiguous()
+                    median = s.median(dim=0).values[None]  # (1, A)
                     rows[name][key].append(float(scorer.quantile_of_score(median)[0, a]))
                 rows[name]["seconds"].append(seconds / len(attributes))
         for name in attributes:

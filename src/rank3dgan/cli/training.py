@@ -38,8 +38,12 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from rank3dgan.training.slider import recalibrate
 
     record = recalibrate(
-        args.checkpoint, args.data, args.out, args.scale, args.overwrite, args.codes
-    )
+        args.checkpoint, args.data, args.out, args.scale, args.overwrite, args.codes,
+        args.recentre,
+    )  # fmt: skip
+    offset = record.get("coefficient_offset")
+    if offset is not None:
+        print(f"re-centred G: its samples' mean moved {offset['mean_vertex_shift_mm']:.2f} mm")
     reached = [f"{a['reached']:.2f}" for a in record["attributes"] if "reached" in a]
     note = f"; share of the real quantile range G reaches: {', '.join(reached)}" if reached else ""
     print(f"wrote {record['out']} ({args.scale} scale{note})")
@@ -66,6 +70,13 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         type=int,
         help="latent codes per traced r (default: the checkpoint's"
         " calibration_codes; more place the slider's ends more precisely)",
+    )
+    cal.add_argument(
+        "--recentre",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="refit (or, with --no-recentre, drop) G's mean offset from the real meshes'"
+        " mean before calibrating (default: as the checkpoint's recentre; basis generators)",
     )
     cal.add_argument("--overwrite", action="store_true", help="replace an existing out")
     cal.set_defaults(func=_cmd_calibrate)

@@ -187,19 +187,23 @@ class BasisGenerator(nn.Module):
         self.register_buffer(
             "chart_basis", chart_basis.reshape(basis.size, -1).float(), persistent=False
         )
+        # G's mean offset, fitted after training (training.recentre); zero while G trains.
+        self.register_buffer("coefficient_offset", torch.zeros(basis.size), persistent=False)
 
     def set_epoch(self, epoch: int) -> None:
         """No epoch-dependent layers (kept for the training loop's interface)."""
 
     def coefficients(self, z: Tensor, r: Tensor | None = None) -> Tensor:
         """G's whitened coefficients (B, K) alone, without the charts (what the coefficient
-        critic reads; ``forward(z, r).coefficients`` is the same tensor)."""
+        critic reads; ``forward(z, r).coefficients`` is the same tensor), less the fitted
+        ``coefficient_offset`` (:mod:`rank3dgan.training.recentre`; zero until fitted)."""
         r = checked_inputs(self.config, z, r)
         c = self.mlp(torch.cat((z, r), dim=1))  # (B, K), or (B, D) codes with a decoder
         if self.start is not None:  # G starts as the fitted start on the leading entries
             m = self.start.size
             c = torch.cat((c[:, :m] + self.start(z, r), c[:, m:]), dim=1)
-        return c if self.decoder is None else self.decoder.decode(c)
+        c = c if self.decoder is None else self.decoder.decode(c)
+        return c - self.coefficient_offset
 
     def start_path(self, z: Tensor, r: Tensor | None = None) -> Tensor | None:
         """The whitened coefficients (B, K) of the start alone, G's MLP at zero, where the

@@ -74,7 +74,15 @@ SHIPPED_KEYS = (
     "chart_size",
     "attribute_names",
 )
-OPTIONAL_KEYS = ("basis", "calibration", "calibration_record", "scorer", "decoder_fit")
+OPTIONAL_KEYS = (
+    "basis",
+    "calibration",
+    "calibration_record",
+    "scorer",
+    "decoder_fit",
+    "coefficient_offset",
+    "coefficient_offset_record",
+)
 """Keys a shipped model keeps when the checkpoint has them (newer runs)."""
 
 

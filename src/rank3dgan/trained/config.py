@@ -82,6 +82,11 @@ class TrainConfig:
     lies between the real training meshes' 2nd and 98th percentile scores (fitted after the
     GAN phase, stored in the checkpoint, applied by generate, edit, evaluate and the viewer),
     so that the slider spans the data's range and no further."""
+    recentre: bool = False
+    """After the GAN phase, subtract G's mean offset from the real training meshes' mean from
+    every sample it makes (:mod:`rank3dgan.training.recentre`; basis or decoder output only),
+    before the slider's calibration and the encoder. The CPU presets' ranked G carries such
+    an offset (about 5 mm on the lite body) that doubles mean-FID."""
     calibration_scale: str = "quantile"
     """What the calibrated slider means: "quantile" (r = R puts the median sample at the real
     training meshes' quantile 0.04 + 0.92 (R + 1) / 2 of the attribute, as a linear ranker
@@ -267,8 +272,9 @@ class TrainConfig:
                   "coefficient_rank_weight": self.coefficient_rank_weight > 0,
                   "least_change_weight": self.least_change_weight > 0,
                   "quantile_weight": self.quantile_weight > 0,
+                  "recentre": self.recentre,
                   "chart_critic_every": self.chart_critic_every > 1}  # fmt: skip
-            flags = {"latent_skip": "false", "chart_critic_every": "1"}
+            flags = {"latent_skip": "false", "recentre": "false", "chart_critic_every": "1"}
             if any(on.values()):
                 fix = " ".join(f"--set {k}={flags.get(k, '0')}" for k, v in on.items() if v)
                 raise TrainingError(

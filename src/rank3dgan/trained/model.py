@@ -283,6 +283,8 @@ def load_checkpoint(
     critic.load_state_dict(state["critic"])
     encoder.load_state_dict(state["encoder"])
     generator.set_epoch(int(state["epoch"]))
+    if state.get("coefficient_offset") is not None:  # re-centred after training
+        generator.coefficient_offset.copy_(state["coefficient_offset"].to(device))
     for net in (generator, critic, encoder):
         net.eval().requires_grad_(False)
     calibration = None

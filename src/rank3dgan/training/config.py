@@ -97,6 +97,10 @@ _BODY_CPU = dict(
     # lands 0.02 from its quantile, r* Spearman 0.993; COV 0.56, 1-NNA 0.57, volume +1.58 SD,
     # height leakage 0.02 (without it, the shipped model: 81%, 0.075, 0.856 via E).
     quantile_weight=1.0,
+    # The distribution issue, round eight (benchmarks/results/mean_fid_draws_body_weight.json):
+    # the ranked G's samples share a ~5 mm offset from the real mean that doubled mean-FID;
+    # re-centring after the GAN takes it away (training.recentre).
+    recentre=True,
     calibrate=True,
     steps=1200,
     encoder_steps=500,
@@ -111,6 +115,7 @@ COEFFICIENT_OPTIONS_OFF = dict(
     coefficient_critic_weight=0.0,
     coefficient_rank_weight=0.0,
     least_change_weight=0.0,
+    recentre=False,
     chart_critic_every=1,
 )
 """The basis-coefficient options of the CPU presets, switched off: what a CPU preset needs

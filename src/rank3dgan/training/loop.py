@@ -56,6 +56,7 @@ from rank3dgan.training.resume import (  # noqa: F401  (check_resumable: old imp
     set_rng,
     truncate_log,
 )
+from rank3dgan.training.recentre import fit_offset
 from rank3dgan.training.slider import dataset_scorer, fit_slider, real_rank_scores
 from rank3dgan.training.start import fit_latent_start
 from rank3dgan.training.steps import (
@@ -257,6 +258,8 @@ def train(
         calibration_record = state.get("calibration_record")
     if state is not None and state.get("scorer") is not None:
         scorer = AttributeScorer.from_state(state["scorer"])
+    offset = state.get("coefficient_offset") if state is not None else None
+    offset_record = state.get("coefficient_offset_record") if state is not None else None
 
     # -- 3. models, optimizers, RNG -----------------------------------------------------------
     torch.manual_seed(config.seed)  # same initial weights in every process
@@ -288,8 +291,10 @@ def train(
     total = resolved["total_steps"]
     steps_per_epoch = resolved["steps_per_epoch"]
     if step < total:  # the GAN goes on: the slider is recalibrated, the encoder retrained
-        calibration = calibration_record = scorer = None
+        calibration = calibration_record = scorer = offset = offset_record = None
         encoder_step = 0
+    if offset is not None:
+        G_ema.coefficient_offset.copy_(offset.to(dev))
     b_local = config.batch_size // world
     p_local = config.pair_batch_size // world if num_attr else 0
 
@@ -357,6 +362,8 @@ def train(
                 "calibration": calibration.state() if calibration is not None else None,
                 "calibration_record": calibration_record,
                 "scorer": scorer.state() if scorer is not None else None,
+                "coefficient_offset": offset.cpu() if offset is not None else None,
+                "coefficient_offset_record": offset_record,
             },
             path,
         )
@@ -450,6 +457,12 @@ def train(
         spread = {f"ddp/replica_spread/{name}": distributed.replica_spread(net, proc)
                   for name, net in (("generator", G), ("critic", D))}  # fmt: skip
         log.record(step, spread)
+    if config.recentre and offset is None:  # every process: E trains on the re-centred G
+        with torch.no_grad():
+            real_c = basis.coefficients(data.verts[data.train_meshes]).to(dev)
+        offset, offset_record = fit_offset(G_ema, real_c, num_attr, seed=config.seed)
+        G_ema.coefficient_offset.copy_(offset)
+        log.record(step, {"recentre/mean_vertex_shift_mm": offset_record["mean_vertex_shift_mm"]})
     if config.calibrate and num_attr and calibration is None and proc.main:
         t0 = time.perf_counter()
         calibration, calibration_record, scorer = fit_slider(

@@ -21,7 +21,9 @@ from rank3dgan.data.pairs import TRAIN
 from rank3dgan.trained.calibration import SliderCalibration
 from rank3dgan.trained.config import TrainingError
 from rank3dgan.trained.scorer import AttributeScorer, fit_scorer
+from rank3dgan.models.basis import LinearBasis
 from rank3dgan.training.calibration import fit_calibration, fit_quantile_calibration
+from rank3dgan.training.recentre import fit_offset
 
 
 def dataset_scorer(dataset, attributes: tuple[str, ...]) -> AttributeScorer:
@@ -91,6 +93,7 @@ def fit_slider(
 def recalibrate(
     checkpoint: str | os.PathLike, data_dir: str | os.PathLike, out: str | os.PathLike,
     scale: str = "quantile", overwrite: bool = False, codes: int | None = None,
+    recentre: bool | None = None,
 ) -> dict:  # fmt: skip
     """Refit the scorer and the slider calibration of a trained checkpoint on its dataset.
 
@@ -104,6 +107,9 @@ def recalibrate(
             checkpoint's ``calibration_codes``). The median of the score's real quantile is
             steep near the slider's ends, where real meshes are few, so more codes place the
             ends more precisely; the choice is stored in the new checkpoint's config.
+        recentre: refit G's mean offset (:mod:`rank3dgan.training.recentre`) before the
+            calibration and store it (False: drop a stored one; None: as the checkpoint's
+            ``recentre``). Basis or decoder output only.
 
     Returns:
         The calibration record, with ``"out"``.
@@ -140,10 +146,27 @@ def recalibrate(
     config = dataclasses.replace(
         model.config, calibrate=True, calibration_scale=scale,
         calibration_codes=model.config.calibration_codes if codes is None else codes,
+        recentre=model.config.recentre if recentre is None else recentre,
     )  # fmt: skip
     attributes = model.attribute_names
     if not attributes:
         raise TrainingError(f"{checkpoint}: an unconditional model has no slider to calibrate")
+    if config.recentre and state.get("basis") is None:
+        raise TrainingError(
+            f"{checkpoint}: recentre needs a basis generator (generator_output basis:K or "
+            "decoder:D); this one makes charts"
+        )
+    state["coefficient_offset"] = state["coefficient_offset_record"] = None
+    model.generator.coefficient_offset.zero_()
+    if config.recentre:
+        train = np.flatnonzero(dataset.mesh_split == TRAIN)
+        verts = torch.from_numpy(np.array(dataset.verts[train], np.float32))
+        real_c = LinearBasis.from_state(state["basis"]).coefficients(verts).to(model.device)
+        offset, offset_record = fit_offset(
+            model.generator, real_c, len(attributes), seed=config.seed
+        )
+        model.generator.coefficient_offset.copy_(offset)
+        state.update(coefficient_offset=offset.cpu(), coefficient_offset_record=offset_record)
 
     def real_rank_scores() -> Tensor:
         verts = torch.from_numpy(np.array(dataset.verts[dataset.mesh_split == TRAIN], np.float32))
@@ -161,7 +184,7 @@ def recalibrate(
     state.update(calibration=cal.state(), calibration_record=record, scorer=scorer.state())
     out.parent.mkdir(parents=True, exist_ok=True)
     save_checkpoint(state, out)
-    return {**record, "out": str(out)}
+    return {**record, "coefficient_offset": state["coefficient_offset_record"], "out": str(out)}
 
 
 @torch.no_grad()

@@ -49,6 +49,7 @@ from rank3dgan.training.config import get_preset
 from rank3dgan.training.data import ChartData
 from rank3dgan.training.decoder import train_decoder
 from rank3dgan.training.monitor import RunLog, render_sweep, sweep_metrics
+from rank3dgan.training.recentre import fit_offset
 from rank3dgan.training.resume import (  # noqa: F401  (check_resumable: old import path)
     RESUMABLE,
     check_resumable,
@@ -56,7 +57,6 @@ from rank3dgan.training.resume import (  # noqa: F401  (check_resumable: old imp
     set_rng,
     truncate_log,
 )
-from rank3dgan.training.recentre import fit_offset
 from rank3dgan.training.slider import dataset_scorer, fit_slider, real_rank_scores
 from rank3dgan.training.start import fit_latent_start
 from rank3dgan.training.steps import (

@@ -18,10 +18,10 @@ import torch
 from torch import Tensor
 
 from rank3dgan.data.pairs import TRAIN
+from rank3dgan.models.basis import LinearBasis
 from rank3dgan.trained.calibration import SliderCalibration
 from rank3dgan.trained.config import TrainingError
 from rank3dgan.trained.scorer import AttributeScorer, fit_scorer
-from rank3dgan.models.basis import LinearBasis
 from rank3dgan.training.calibration import fit_calibration, fit_quantile_calibration
 from rank3dgan.training.recentre import fit_offset
 

@@ -86,7 +86,8 @@ class TrainConfig:
     """After the GAN phase, subtract G's mean offset from the real training meshes' mean from
     every sample it makes (:mod:`rank3dgan.training.recentre`; basis or decoder output only),
     before the slider's calibration and the encoder. The CPU presets' ranked G carries such
-    an offset (about 5 mm on the lite body) that doubles mean-FID."""
+    an offset (2.2 mm per vertex on the lite body); re-centring took its mean-FID from 0.0058
+    to 0.0035."""
     calibration_scale: str = "quantile"
     """What the calibrated slider means: "quantile" (r = R puts the median sample at the real
     training meshes' quantile 0.04 + 0.92 (R + 1) / 2 of the attribute, as a linear ranker

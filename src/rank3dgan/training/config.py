@@ -98,8 +98,9 @@ _BODY_CPU = dict(
     # height leakage 0.02 (without it, the shipped model: 81%, 0.075, 0.856 via E).
     quantile_weight=1.0,
     # The distribution issue, round eight (benchmarks/results/mean_fid_draws_body_weight.json):
-    # the ranked G's samples share a ~5 mm offset from the real mean that doubled mean-FID;
-    # re-centring after the GAN takes it away (training.recentre).
+    # the ranked G's samples share an offset from the real mean (2.2 mm per vertex on the
+    # lite body) that mean-FID sees; re-centring after the GAN (training.recentre) took
+    # body-weight-cpu's mean-FID from 0.0058 to 0.0035 (unconditional 0.0021).
     recentre=True,
     calibrate=True,
     steps=1200,

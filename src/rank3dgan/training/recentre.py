@@ -1,13 +1,14 @@
 """Re-centring a trained basis generator on the real data's mean (distribution issue).
 
 A ranked generator's random samples can share one offset from the real meshes' mean that no
-critic removes: on anny-body-lite every sample of the round-seven body-weight model sat
-about 5 mm off (mostly in depth; the unconditional GAN of the same recipe 0.3 mm). Per-vertex
-realism barely sees it, but the chart FCN's features do: the offset alone doubled mean-FID,
-and taking it away brought the figure to the real-vs-real floor
-(``benchmarks/mean_fid_draws.py``). No single rank term is the cause (switching off the
-chart critic's rank term, the coefficient critic's, the quantile loss or the least-change
-penalty leaves 3.6-5.7 mm at step 600; ``models/README.md``).
+critic removes: the round-seven body-weight model's mean sample sat 2.2 mm (mean per vertex,
+mostly in depth) from the real mean over 4,096 draws. Per-vertex realism barely sees it, but
+the chart FCN's features do: mean-FID is almost all the distance between feature means, and
+re-centring took the model's figure from 0.0058 to 0.0035 (four draws of 2,000 samples; the
+unconditional GAN of the same recipe 0.0021, real vs real 0.0022;
+``benchmarks/results/mean_fid_draws_body_weight.json``). No single rank term is the cause
+(switching off the chart critic's rank term, the coefficient critic's, the quantile loss or
+the least-change penalty in 600-step runs leaves an offset each; ``models/README.md``).
 
 After the GAN phase, :func:`fit_offset` measures G's mean whitened coefficient over z ~
 N(0, I) and r ~ U(-1, 1)^A (the distribution G trained on) against the real training

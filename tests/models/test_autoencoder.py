@@ -116,7 +116,10 @@ def test_a_short_run_keeps_the_fitted_decoder_frozen_and_resumes(arms, tmp_path)
     for key, value in start.state_dict().items():
         torch.testing.assert_close(model.generator.start.state_dict()[key], value)
     code = torch.cat((code[:, :4] + start(z), code[:, 4:]), 1)
-    torch.testing.assert_close(out.coefficients, model.generator.decoder.decode(code))
+    # less the mean offset the preset fits after the GAN (training.recentre)
+    offset = state["coefficient_offset"]
+    assert offset is not None and float(offset.abs().max()) > 0
+    torch.testing.assert_close(out.coefficients, model.generator.decoder.decode(code) - offset)
     # Resume continues without refitting (the decoder comes from the checkpoint).
     resumed = train("cpu-body", arms.path, tmp_path / "run", steps=6, overrides=overrides,
                     resume=True, progress=False)  # fmt: skip

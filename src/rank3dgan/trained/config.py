@@ -84,8 +84,8 @@ class TrainConfig:
     so that the slider spans the data's range and no further."""
     recentre: bool = False
     """After the GAN phase, subtract G's mean offset from the real training meshes' mean from
-    every sample it makes (:mod:`rank3dgan.training.recentre`; basis or decoder output only),
-    before the slider's calibration and the encoder. The CPU presets' ranked G carries such
+    every sample it makes, before the slider's calibration and the encoder (basis or decoder
+    output only). See :mod:`rank3dgan.training.recentre`. The CPU presets' ranked G carries such
     an offset (2.2 mm per vertex on the lite body); re-centring took its mean-FID from 0.0058
     to 0.0035."""
     calibration_scale: str = "quantile"

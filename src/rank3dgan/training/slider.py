@@ -156,12 +156,12 @@ def recalibrate(
             f"{checkpoint}: recentre needs a basis generator (generator_output basis:K or "
             "decoder:D); this one makes charts"
         )
+    train_verts = torch.from_numpy(np.array(dataset.verts[dataset.mesh_split == TRAIN], np.float32))
     state["coefficient_offset"] = state["coefficient_offset_record"] = None
     model.generator.coefficient_offset.zero_()
     if config.recentre:
-        train = np.flatnonzero(dataset.mesh_split == TRAIN)
-        verts = torch.from_numpy(np.array(dataset.verts[train], np.float32))
-        real_c = LinearBasis.from_state(state["basis"]).coefficients(verts).to(model.device)
+        basis = LinearBasis.from_state(state["basis"])
+        real_c = basis.coefficients(train_verts).to(model.device)
         offset, offset_record = fit_offset(
             model.generator, real_c, len(attributes), seed=config.seed
         )
@@ -169,7 +169,7 @@ def recalibrate(
         state.update(coefficient_offset=offset.cpu(), coefficient_offset_record=offset_record)
 
     def real_rank_scores() -> Tensor:
-        verts = torch.from_numpy(np.array(dataset.verts[dataset.mesh_split == TRAIN], np.float32))
+        verts = train_verts
         return torch.cat([model.rank(verts[a : a + 256]) for a in range(0, len(verts), 256)])
 
     cal, record, scorer = fit_slider(

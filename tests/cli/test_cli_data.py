@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from PIL import Image
 
@@ -75,6 +76,12 @@ def test_a_small_dataset_prepares_with_one_warning(tmp_path, capsys):
     assert prepare("range", 40, 20, "--pair-gap", "0.3") == 0
     meta = json.loads((tmp_path / "range" / "dataset.json").read_text())
     assert meta["pairs_from"] == "range, quantile gap >= 0.3"
+    # meshes over the whole range: the middle the paper's ends leave empty is filled
+    assert prepare("spread", 40, 20, "--spread", "range", "--pair-gap", "0.3") == 0
+    meta = json.loads((tmp_path / "spread" / "dataset.json").read_text())
+    assert meta["source_options"] == {"spread": "range"}
+    weight = np.load(tmp_path / "spread" / "attributes.npy")[:, 0]
+    assert ((weight > 0.3) & (weight < 0.7)).sum() >= 8  # 40% of 40 expected
     capsys.readouterr()
     assert prepare("wide", 40, 20, "--pair-gap", "0.8") == 2
     err = capsys.readouterr().err

@@ -183,3 +183,39 @@ def _regen(ds, k):
     from rank3dgan.data.anny_sources import AnnyBodySource
 
     return AnnyBodySource(lite=True).vertices(ds.params[k : k + 1].astype(np.float64))[0]
+
+
+@pytest.mark.parametrize("name", ["body", "face", "arms"])
+def test_range_spread_fills_the_middle_and_keeps_the_ends_default(name):
+    from rank3dgan.data.anny_sources import AnnyArmsSource, AnnyBodySource, AnnyFaceSource
+
+    make, attrs = {
+        "body": (lambda **o: AnnyBodySource(lite=True, **o), ("weight", "age")),
+        "face": (AnnyFaceSource, ("gender", "fat")),
+        "arms": (lambda **o: AnnyArmsSource(lite=True, **o), ("raised_arms", "weight")),
+    }[name]
+    ends = make().sample(2000, attrs, np.random.default_rng(0))
+    again = make(spread="ends").sample(2000, attrs, np.random.default_rng(0))
+    np.testing.assert_array_equal(ends.params, again.params)  # the default is the paper's
+    spread = make(spread="range").sample(2000, attrs, np.random.default_rng(0))
+    k = 1 if name == "arms" else 0  # a phenotype ranked over [0, 1]
+    for s, middle in ((ends, 0), (spread, 2000 * 0.4 * 0.9)):
+        w = s.params[:, s.param_names.index(attrs[k])]
+        inside = ((w > 0.3) & (w < 0.7)).sum()
+        assert inside == 0 if middle == 0 else inside > middle
+    w = spread.params[:, spread.param_names.index(attrs[k])]
+    np.testing.assert_array_equal(spread.ends[:, k], np.where(w >= 0.5, 1, -1))
+    assert spread.info["spread"] == "range"
+    if name == "arms":  # the raise too is spread over 0-90 degrees
+        raise_deg = spread.params[:, -2:].mean(axis=1)
+        assert ((raise_deg > 30) & (raise_deg < 60)).mean() > 0.3
+
+
+def test_unknown_spread_is_a_clear_error():
+    from rank3dgan.data import SourceError
+    from rank3dgan.data.registry import get_source
+
+    with pytest.raises(SourceError, match="unknown spread 'middle'; choose one of ends, range"):
+        get_source("anny-face", spread="middle").sample(4, ("age",), np.random.default_rng(0))
+    with pytest.raises(SourceError, match="bad options for source 'folder'"):
+        get_source("folder", path="x", spread="range")

@@ -24,6 +24,8 @@ def _cmd_prepare(args: argparse.Namespace) -> int:
             options[key] = value
     if args.lite:
         options["lite"] = True
+    if args.spread is not None:
+        options["spread"] = args.spread
 
     def progress(done: int, total: int) -> None:
         if not args.quiet:
@@ -111,6 +113,12 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     prep.add_argument("--components", type=int, help="PCA components used (pca/bfm sources)")
     prep.add_argument("--scale", type=float, help="unit scale of the model's coordinates")
     prep.add_argument("--lite", action="store_true", help="anny-arms on the lite body")
+    prep.add_argument(
+        "--spread",
+        choices=("ends", "range"),
+        help="anny sources: ranked attributes from the two ends of their ranges (the paper's"
+        " [0, 0.3] and [0.7, 1], the default) or uniformly over the whole range",
+    )
     prep.add_argument(
         "--option", action="append", default=[], metavar="KEY=VALUE", help="source option"
     )

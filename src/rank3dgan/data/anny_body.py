@@ -16,7 +16,7 @@ import numpy as np
 from rank3dgan.data import anny_model
 from rank3dgan.data.errors import SourceError
 from rank3dgan.data.meshops import Submesh, boundary_loops, cut_and_fill
-from rank3dgan.data.sampling import sample_at_ends, scale
+from rank3dgan.data.sampling import sample_ranked, scale
 
 BODY_VERTS = 13348  # vertices 0..13347 of topology "anny" are the body (no eyes, no tongue)
 POCKETS = ("mouth_cavity", "eye_cavity.L", "eye_cavity.R")
@@ -131,13 +131,14 @@ def phenotype_matrix(values: dict[str, np.ndarray | float], n: int) -> np.ndarra
 
 
 def sample_phenotypes(
-    rng: np.random.Generator, ends: np.ndarray, ranked: tuple[str, ...]
+    rng: np.random.Generator, ends: np.ndarray, ranked: tuple[str, ...], spread: str = "ends"
 ) -> np.ndarray:
-    """Adult phenotypes with the ranked ones at the ends of their ranges.
+    """Adult phenotypes with the ranked ones at the ends of their ranges (or over them).
 
     Args:
         ends: (N, A) int8 ends of the ranked phenotypes (sampling.sample_ends).
         ranked: (A,) ranked phenotype names (a subset of `RANKED`).
+        spread: ``"ends"`` or ``"range"`` (`sampling.sample_ranked`).
 
     Returns:
         (N, 6) phenotypes in `PHENOTYPES` order.
@@ -149,7 +150,7 @@ def sample_phenotypes(
         if name == "muscle" and "weight" in ranked and "muscle" not in ranked:
             lo, hi = FREE_MUSCLE_WHEN_WEIGHT
         out[:, k] = rng.uniform(lo, hi, n)
-    t = sample_at_ends(rng, ends)
+    t = sample_ranked(rng, ends, spread)
     for a, name in enumerate(ranked):
         out[:, PHENOTYPES.index(name)] = scale(t[:, a], *RANKED[name])
     return out

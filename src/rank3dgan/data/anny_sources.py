@@ -11,7 +11,13 @@ from rank3dgan.data import anny_body as body
 from rank3dgan.data import anny_face as face
 from rank3dgan.data import anny_model
 from rank3dgan.data.errors import SourceError
-from rank3dgan.data.sampling import sample_at_ends, sample_ends, scale
+from rank3dgan.data.sampling import (
+    check_spread,
+    halves,
+    sample_ends,
+    sample_ranked,
+    scale,
+)
 from rank3dgan.data.source import (
     Samples,
     Structure,
@@ -37,6 +43,8 @@ class AnnyBodySource:
 
     lite: bool = False
     """Use the 1,155-vertex lite body (``notoes_collapse10pc``, pockets filled), not the 12,411."""
+    spread: str = "ends"
+    """Ranked phenotypes at the two ends of their ranges (the paper) or ``"range"``: uniform."""
 
     @property
     def name(self) -> str:
@@ -66,9 +74,12 @@ class AnnyBodySource:
 
     def sample(self, n: int, attributes: tuple[str, ...], rng: np.random.Generator) -> Samples:
         check_attributes(attributes, self.attribute_names, self.name)
+        check_spread(self.spread, self.name)
         ends = sample_ends(rng, n, len(attributes))
-        ph = body.sample_phenotypes(rng, ends, attributes)
+        ph = body.sample_phenotypes(rng, ends, attributes, self.spread)
         cols = [body.PHENOTYPES.index(a) for a in attributes]
+        if self.spread == "range":
+            ends = _phenotype_halves(ph, attributes)
         return Samples(
             params=ph,
             param_names=body.PHENOTYPES,
@@ -76,7 +87,7 @@ class AnnyBodySource:
             attribute_names=tuple(attributes),
             ends=ends,
             attribute_units=("phenotype",) * len(attributes),
-            info=_ranges(attributes),
+            info=_ranges(attributes, self.spread),
         )
 
     def vertices(self, params: np.ndarray) -> np.ndarray:
@@ -84,12 +95,24 @@ class AnnyBodySource:
         return sub.apply(anny_model.rest_vertices(model, params[:, : len(body.PHENOTYPES)]))
 
 
-def _ranges(attributes: tuple[str, ...]) -> dict:
+def _ranges(attributes: tuple[str, ...], spread: str) -> dict:
+    ends = {"low": [0.0, 0.3], "high": [0.7, 1.0]} if spread == "ends" else "halves"
     return {
         "ranked_ranges": {a: body.RANKED[a] for a in attributes if a in body.RANKED},
         "free_ranges": body.FREE,
-        "ends": {"low": [0.0, 0.3], "high": [0.7, 1.0]},
+        "spread": spread,
+        "ends": ends,
     }
+
+
+def _phenotype_halves(ph: np.ndarray, ranked: tuple[str, ...]) -> np.ndarray:
+    """(N, 6) phenotypes -> (N, A) int8: the half of its ranked range each attribute lies in."""
+    t = [
+        (ph[:, body.PHENOTYPES.index(a)] - body.RANKED[a][0])
+        / (body.RANKED[a][1] - body.RANKED[a][0])
+        for a in ranked
+    ]
+    return halves(np.stack(t, axis=1) if t else np.zeros((len(ph), 0)))
 
 
 @dataclass(frozen=True)
@@ -118,14 +141,21 @@ class AnnyArmsSource(AnnyBodySource):
 
     def sample(self, n: int, attributes: tuple[str, ...], rng: np.random.Generator) -> Samples:
         check_attributes(attributes, self.attribute_names, self.name)
+        check_spread(self.spread, self.name)
         ends = sample_ends(rng, n, len(attributes))
         pheno_attrs = tuple(a for a in attributes if a != "raised_arms")
-        pheno_ends = ends[:, [attributes.index(a) for a in pheno_attrs]]
-        ph = body.sample_phenotypes(rng, pheno_ends, pheno_attrs)
+        pheno_cols = [attributes.index(a) for a in pheno_attrs]
+        ph = body.sample_phenotypes(rng, ends[:, pheno_cols], pheno_attrs, self.spread)
         if "raised_arms" in attributes:
-            t = sample_at_ends(rng, ends[:, [attributes.index("raised_arms")]])[:, 0]
+            arm = attributes.index("raised_arms")
+            t = sample_ranked(rng, ends[:, [arm]], self.spread)[:, 0]
         else:
             t = rng.random(n)
+        if self.spread == "range":
+            ends = ends.copy()
+            ends[:, pheno_cols] = _phenotype_halves(ph, pheno_attrs)
+            if "raised_arms" in attributes:
+                ends[:, arm] = halves(t)
         jitter = rng.uniform(-self.jitter_deg, self.jitter_deg, (n, 2))
         raise_deg = np.clip(t[:, None] * self.max_raise_deg + jitter, 0.0, None)
         params = np.concatenate([ph, raise_deg], axis=1)
@@ -133,7 +163,7 @@ class AnnyArmsSource(AnnyBodySource):
         for a in pheno_attrs:
             attr[:, attributes.index(a)] = ph[:, body.PHENOTYPES.index(a)]
         units = tuple("degree" if a == "raised_arms" else "phenotype" for a in attributes)
-        info = {**_ranges(pheno_attrs), "max_raise_deg": self.max_raise_deg}
+        info = {**_ranges(pheno_attrs, self.spread), "max_raise_deg": self.max_raise_deg}
         info["jitter_deg"] = self.jitter_deg
         return Samples(
             params=params,
@@ -182,6 +212,8 @@ class AnnyFaceSource:
     """Disk face patches (mouth and eyes closed), ranked on expressions and identity."""
 
     name: str = "anny-face"
+    spread: str = "ends"
+    """Ranked attributes at the two ends of their ranges (the paper) or ``"range"``: uniform."""
 
     @property
     def attribute_names(self) -> tuple[str, ...]:
@@ -197,8 +229,11 @@ class AnnyFaceSource:
 
     def sample(self, n: int, attributes: tuple[str, ...], rng: np.random.Generator) -> Samples:
         check_attributes(attributes, self.attribute_names, self.name)
+        check_spread(self.spread, self.name)
         ends = sample_ends(rng, n, len(attributes))
-        t = sample_at_ends(rng, ends)
+        t = sample_ranked(rng, ends, self.spread)
+        if self.spread == "range":
+            ends = halves(t)
         params = np.empty((n, len(FACE_PARAMS)))
         for k, p in enumerate(FACE_PARAMS):
             lo, hi = FACE_FREE.get(p, FREE_EXPRESSION)
@@ -208,7 +243,7 @@ class AnnyFaceSource:
             params[:, FACE_PARAMS.index(name)] = scale(t[:, a], lo, hi)
         cols = [FACE_PARAMS.index(a) for a in attributes]
         units = tuple("phenotype" if a in face.IDENTITY else "intensity" for a in attributes)
-        info = {"ranked_ranges": FACE_RANKED, "free_ranges": FACE_FREE}
+        info = {"ranked_ranges": FACE_RANKED, "free_ranges": FACE_FREE, "spread": self.spread}
         info["free_expression"] = FREE_EXPRESSION
         info["recipes"] = face.RECIPES
         return Samples(

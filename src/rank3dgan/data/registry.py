@@ -22,9 +22,9 @@ def _linear_model(fmt: str) -> Callable[..., MeshSource]:
 
 
 SOURCES: dict[str, Callable[..., MeshSource]] = {
-    "anny-body": lambda: AnnyBodySource(lite=False),
-    "anny-body-lite": lambda: AnnyBodySource(lite=True),
-    "anny-face": lambda: AnnyFaceSource(),
+    "anny-body": lambda spread="ends": AnnyBodySource(lite=False, spread=spread),
+    "anny-body-lite": lambda spread="ends": AnnyBodySource(lite=True, spread=spread),
+    "anny-face": lambda spread="ends": AnnyFaceSource(spread=spread),
     "anny-arms": AnnyArmsSource,
     "folder": FolderSource,
     "pca-npz": _linear_model("pca-npz"),

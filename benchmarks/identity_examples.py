@@ -6,7 +6,7 @@
   (reference, target, output), with the measured positions printed as JSON.
 
     python benchmarks/identity_examples.py --checkpoint models/face-age-gender-cpu.pt \\
-        --data data/face-ag --out models/reports/face-age-gender-cpu
+        --data data/face-agu --out models/reports/face-age-gender-cpu
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ MODELS = {  # name -> (prepare source, source options)
     "face-happy-cpu.pt": ("anny-face", None),
     "body-weight-gender-cpu.pt": ("anny-body-lite", None),
     "arms-raised-cpu.pt": ("anny-arms", {"lite": True}),
-    "face-age-gender-cpu.pt": ("anny-face", None),
+    "face-age-gender-cpu.pt": ("anny-face", {"spread": "range"}),
 }
 LEAK_MEASURES = {"anny-face": ("height", "width", "depth")}
 """Leakage the cards bound, per source (default: height and overall size)."""

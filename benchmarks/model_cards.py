@@ -122,6 +122,15 @@ def card(name: str, source: str, options: dict | None, report: dict) -> tuple[di
     return entry, rows
 
 
+def _draws(report: dict) -> str:
+    n = report.get("fid_draws", 1)
+    return f"; mean ± SD of {n} draws" if n > 1 else ""
+
+
+def _sd(report: dict, key: str) -> str:
+    return f" ± {report[key]:.4f}" if report.get(key) is not None else ""
+
+
 def card_table(report: dict, source: str) -> str:
     """The model card's metric table (markdown) of one evaluation report."""
     yes = {True: "yes", False: "**no**", None: "—"}
@@ -192,8 +201,9 @@ def card_table(report: dict, source: str) -> str:
         f"{yes[report['reconstruction_mm'] <= 15] if not face else ''} |"
     )
     lines.append(
-        f"| mean-FID (matched; real floor) | {report['mean_fid_matched']:.4f} "
-        f"({report['mean_fid_real_floor']:.4f}) | | |"
+        f"| mean-FID (matched; real floor{_draws(report)}) | {report['mean_fid_matched']:.4f}"
+        f"{_sd(report, 'mean_fid_matched_sd')} ({report['mean_fid_real_floor']:.4f}"
+        f"{_sd(report, 'mean_fid_real_floor_sd')}) | | |"
     )
     return "\n".join(lines)
 

@@ -115,11 +115,13 @@ def test_fcn_checkpoint_round_trip(fcn_path, lite_data):
 def test_evaluate_reports_every_metric(checkpoint, lite_data, fcn_path, tmp_path):
     report = evaluate(checkpoint, lite_data, fcn=fcn_path, out_dir=tmp_path / "rep", config=TINY)
     json.dumps(report)  # JSON-able, no private arrays left
-    keys = ("mean_fid", "mean_fid_real_floor", "kid", "ranking_accuracy", "control", "mmd_mm",
+    keys = ("mean_fid", "mean_fid_real_floor", "mean_fid_matched_sd", "fid_draws", "kid", "ranking_accuracy", "control", "mmd_mm",
             "cov", "one_nna", "reconstruction_mm", "nearest_real", "targets")  # fmt: skip
     for key in keys:
         assert key in report, key
     assert report["mean_fid"] >= 0 and 0 <= report["cov"] <= 1 and 0 <= report["one_nna"] <= 1
+    assert report["fid_draws"] == TINY.fid_draws and report["mean_fid_real_floor_sd"] > 0
+    assert "draws) |" in (tmp_path / "rep" / "report.md").read_text()
     control = report["control"]["weight"]
     assert control["effect_measure"] == "volume"
     assert set(control["leakage"]) >= {"height", "width", "size", "ridge muscle", "ridge height"}

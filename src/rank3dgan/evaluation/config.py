@@ -15,6 +15,10 @@ class EvalConfig:
     """M, latents z per attribute sweep."""
     sweep_steps: int = 9
     """K, values of r from -1 to 1 per sweep."""
+    fid_draws: int = 8
+    """Random draws of the matched mean-FID and its real floor (mean and SD reported): one
+    draw of a few hundred meshes is too noisy to rank systems by (real vs real ranged 0.0015
+    to 0.031 over eight draws of 300 bodies, benchmarks/results/mean_fid_draws_*.json)."""
     kid_subsets: int = 100
     """Random subsets for KID and its standard error."""
     kid_subset_size: int = 1000

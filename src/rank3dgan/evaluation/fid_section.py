@@ -62,36 +62,49 @@ def fid_report(
 ) -> dict[str, Any]:
     """Mean-FID and KID of generated charts against held-out ones, with the real floor.
 
-    The held-out set is split at random into halves A and B: the floor is B against A, and
-    ``mean_fid_matched`` is as many generated meshes as B against A, so the two compare.
+    Each of ``cfg.fid_draws`` draws splits the held-out set at random into halves A and B: the
+    floor is B against A, and the matched figure as many generated meshes as B (a random subset)
+    against A, so the two compare. Both are reported as the mean and SD over the draws.
 
     Args:
         net: the chart FCN.
         charts_real: raw charts of the held-out meshes, (H, K, 3, n, n).
         charts_gen: charts of the generated meshes, (G, K, 3, n, n).
-        cfg: sizes and seeds (KID subsets).
-        rng: the evaluation's generator; draws the halves.
+        cfg: sizes and seeds (draws, KID subsets).
+        rng: the evaluation's generator; draws the halves and the generated subsets.
 
     Returns:
-        ``mean_fid``, ``mean_fid_per_chart``, ``mean_fid_matched``, ``mean_fid_real_floor``,
-        ``kid``, ``kid_real_floor`` and ``fid_note``.
+        ``mean_fid``, ``mean_fid_per_chart``, ``mean_fid_matched`` (and ``_sd``),
+        ``mean_fid_real_floor`` (and ``_sd``), ``fid_draws``, ``kid``, ``kid_real_floor`` and
+        ``fid_note``.
     """
+    if cfg.fid_draws < 1:
+        raise EvaluationError(f"fid_draws must be at least 1, got {cfg.fid_draws}")
     f_real = net.features(charts_real).numpy()  # (H, K, D)
     f_gen = net.features(charts_gen).numpy()  # (G, K, D)
     half = len(f_real) // 2
-    perm = rng.permutation(len(f_real))
-    f_a, f_b = f_real[perm[:half]], f_real[perm[half : 2 * half]]
+    matched, floor = [], []
+    for _ in range(cfg.fid_draws):
+        perm = rng.permutation(len(f_real))
+        f_a, f_b = f_real[perm[:half]], f_real[perm[half : 2 * half]]
+        gen = f_gen[rng.choice(len(f_gen), min(len(f_b), len(f_gen)), replace=False)]
+        matched.append(mean_fid(gen, f_a)["mean_fid"])
+        floor.append(mean_fid(f_b, f_a)["mean_fid"])
     kid_args = dict(num_subsets=cfg.kid_subsets, max_subset_size=cfg.kid_subset_size, seed=cfg.seed)
     fid_all = mean_fid(f_gen, f_real)
     report: dict[str, Any] = {}
     report["mean_fid"] = fid_all["mean_fid"]
     report["mean_fid_per_chart"] = fid_all["per_chart"]
-    report["mean_fid_matched"] = mean_fid(f_gen[: len(f_b)], f_a)["mean_fid"]
-    report["mean_fid_real_floor"] = mean_fid(f_b, f_a)["mean_fid"]
+    report["mean_fid_matched"] = float(np.mean(matched))
+    report["mean_fid_matched_sd"] = float(np.std(matched))
+    report["mean_fid_real_floor"] = float(np.mean(floor))
+    report["mean_fid_real_floor_sd"] = float(np.std(floor))
+    report["fid_draws"] = cfg.fid_draws
     report["kid"] = kid(f_gen, f_real, **kid_args)
-    report["kid_real_floor"] = kid(f_b, f_a, **kid_args)
+    report["kid_real_floor"] = kid(f_b, f_a, **kid_args)  # the last draw's halves
     report["fid_note"] = (
-        "mean_fid: all generated vs all held-out; mean_fid_matched: generated vs held-out half A "
-        "with as many generated as half B; mean_fid_real_floor: half B vs half A (same sizes)"
+        f"mean_fid: all generated vs all held-out; over {cfg.fid_draws} random draws (mean and "
+        "SD), mean_fid_matched: generated vs held-out half A with as many generated as half B; "
+        "mean_fid_real_floor: half B vs half A (same sizes)"
     )
     return report

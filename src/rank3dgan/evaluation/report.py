@@ -21,6 +21,17 @@ def strip_private(report: Any) -> Any:
     return report
 
 
+def _draws(report: dict) -> str:
+    """ ", mean ± SD of N draws" for a report with several mean-FID draws (older ones: "")."""
+    n = report.get("fid_draws", 1)
+    return f", mean ± SD of {n} draws" if n > 1 else ""
+
+
+def _sd(report: dict, key: str) -> str:
+    """ " ± SD" where the report has that SD (older reports do not)."""
+    return f" ± {_fmt(report[key])}" if report.get(key) is not None else ""
+
+
 def _fmt(x: Any, digits: int = 3) -> str:
     if x is None:
         return "—"
@@ -179,8 +190,9 @@ def write_report(report: dict, out_dir: str | os.PathLike, model: Any, ds: Any, 
         "",
         "| metric | generated | real floor |",
         "|---|---|---|",
-        f"| mean-FID (matched sizes) | {_fmt(clean['mean_fid_matched'])} | "
-        f"{_fmt(clean['mean_fid_real_floor'])} |",
+        f"| mean-FID (matched sizes{_draws(clean)}) | {_fmt(clean['mean_fid_matched'])}"
+        f"{_sd(clean, 'mean_fid_matched_sd')} | {_fmt(clean['mean_fid_real_floor'])}"
+        f"{_sd(clean, 'mean_fid_real_floor_sd')} |",
         f"| mean-FID (all) | {_fmt(clean['mean_fid'])} | |",
         f"| KID ± s.e. | {_fmt(kid_g['kid'])} ± {_fmt(kid_g['kid_se'])} | "
         f"{_fmt(kid_f['kid'])} ± {_fmt(kid_f['kid_se'])} |",

@@ -115,8 +115,9 @@ def test_fcn_checkpoint_round_trip(fcn_path, lite_data):
 def test_evaluate_reports_every_metric(checkpoint, lite_data, fcn_path, tmp_path):
     report = evaluate(checkpoint, lite_data, fcn=fcn_path, out_dir=tmp_path / "rep", config=TINY)
     json.dumps(report)  # JSON-able, no private arrays left
-    keys = ("mean_fid", "mean_fid_real_floor", "mean_fid_matched_sd", "fid_draws", "kid", "ranking_accuracy", "control", "mmd_mm",
-            "cov", "one_nna", "reconstruction_mm", "nearest_real", "targets")  # fmt: skip
+    keys = ("mean_fid", "mean_fid_real_floor", "mean_fid_matched_sd", "fid_draws", "kid",
+            "ranking_accuracy", "control", "mmd_mm", "cov", "one_nna", "reconstruction_mm",
+            "nearest_real", "targets")  # fmt: skip
     for key in keys:
         assert key in report, key
     assert report["mean_fid"] >= 0 and 0 <= report["cov"] <= 1 and 0 <= report["one_nna"] <= 1

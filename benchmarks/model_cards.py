@@ -245,7 +245,7 @@ def main() -> None:
         rows += lines
     (ROOT / "models" / "cards.json").write_text(json.dumps(cards, indent=1) + "\n")
     print("| model | slider | effect | leakage | nearest real sweep / random | COV / 1-NNA | "
-          "rank acc | G(E(x)) | mean-FID (floor) | transfer (r* ρ) |")  # fmt: skip
+          "rank acc | G(E(x)) | mean-FID, 8 draws (floor) | transfer (r* ρ) |")  # fmt: skip
     print("|---|---|---|---|---|---|---|---|---|---|")
     print("\n".join(rows))
     for name, (source, _) in MODELS.items():

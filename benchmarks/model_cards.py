@@ -122,13 +122,15 @@ def card(name: str, source: str, options: dict | None, report: dict) -> tuple[di
     return entry, rows
 
 
-def _draws(report: dict) -> str:
+def _fid_row(report: dict) -> str:
+    """The card's mean-FID row: matched (real floor), with their SDs where several draws."""
     n = report.get("fid_draws", 1)
-    return f"; mean ± SD of {n} draws" if n > 1 else ""
-
-
-def _sd(report: dict, key: str) -> str:
-    return f" ± {report[key]:.4f}" if report.get(key) is not None else ""
+    cells = []
+    for key in ("mean_fid_matched", "mean_fid_real_floor"):
+        sd = report.get(f"{key}_sd") if n > 1 else None
+        cells.append(f"{report[key]:.4f}" + (f" ± {sd:.4f}" if sd is not None else ""))
+    label = f"matched; real floor; mean ± SD of {n} draws" if n > 1 else "matched; real floor"
+    return f"| mean-FID ({label}) | {cells[0]} ({cells[1]}) | | |"
 
 
 def card_table(report: dict, source: str) -> str:
@@ -200,11 +202,7 @@ def card_table(report: dict, source: str) -> str:
         f"{'≤ 15 mm' if not face else ''} | "
         f"{yes[report['reconstruction_mm'] <= 15] if not face else ''} |"
     )
-    lines.append(
-        f"| mean-FID (matched; real floor{_draws(report)}) | {report['mean_fid_matched']:.4f}"
-        f"{_sd(report, 'mean_fid_matched_sd')} ({report['mean_fid_real_floor']:.4f}"
-        f"{_sd(report, 'mean_fid_real_floor_sd')}) | | |"
-    )
+    lines.append(_fid_row(report))
     return "\n".join(lines)
 
 

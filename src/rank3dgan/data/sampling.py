@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from rank3dgan.data.errors import SourceError
+
 LOW_END = (0.0, 0.3)
 HIGH_END = (0.7, 1.0)
 SPREADS = ("ends", "range")
@@ -22,8 +24,6 @@ SPREADS = ("ends", "range")
 
 def check_spread(spread: str, source: str) -> None:
     """Raise a `SourceError` naming the choices when ``spread`` is not one of `SPREADS`."""
-    from rank3dgan.data.errors import SourceError
-
     if spread not in SPREADS:
         raise SourceError(
             f"source {source}: unknown spread {spread!r}; choose one of {', '.join(SPREADS)}"

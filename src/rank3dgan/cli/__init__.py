@@ -15,7 +15,7 @@ import sys
 from collections.abc import Sequence
 
 from rank3dgan import __version__
-from rank3dgan.cli import apps, baselines, charts, data, evaluation, training, viewer
+from rank3dgan.cli import apps, baselines, charts, data, evaluation, labels, training, viewer
 
 USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError, KeyError)
 
@@ -28,7 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"rank3dgan {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for group in (charts, data, training, apps, evaluation, viewer, baselines):
+    for group in (charts, data, labels, training, apps, evaluation, viewer, baselines):
         group.add_parsers(sub)
     return parser
 

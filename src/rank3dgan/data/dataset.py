@@ -88,6 +88,16 @@ class DatasetWriter:
         )
         return self.verts
 
+    def link_verts(self, source: Path) -> None:
+        """Take the meshes of an existing dataset's verts.npy (hard-linked where the file
+        system allows, else copied), for a rewrite that changes only the small files."""
+        target = self.tmp / "verts.npy"
+        try:
+            os.link(source, target)
+        except OSError:
+            shutil.copyfile(source, target)
+        self.verts = np.load(target, mmap_mode="r")
+
     def commit(
         self,
         template_verts: np.ndarray,
@@ -113,7 +123,8 @@ class DatasetWriter:
 
         if self.verts is None:
             raise DatasetError("open_verts was never called")
-        self.verts.flush()
+        if self.verts.flags.writeable:
+            self.verts.flush()
         self.verts = None
         t = self.tmp
         mesh = trimesh.Trimesh(np.asarray(template_verts), np.asarray(faces), process=False)

@@ -205,7 +205,7 @@ def add_answer_pairs(
             "pairs_holdout": int((ns == HOLDOUT).sum()),
             "pairs_unordered": int((~ordered).sum()),
             "answers_across_split": len(across),
-            "aggregation": "choix Bradley-Terry (ilsr_pairwise_dense, alpha 0.1), labellers "
+            "aggregation": "choix Bradley-Terry (ilsr_pairwise_dense, alpha 0.01), labellers "
             "weighted by leave-one-out reliability",
             "reliability": agree_round(agg.reliability),
             "added_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),

@@ -13,11 +13,12 @@ The model:
 * "left" / "right" is a win for that mesh, "about the same" half a win each way, "can't tell"
   carries nothing;
 * each labeller's answers count with a weight ``log(rho / (1 - rho))``, the log-odds of their
-  reliability rho (the weight of a voter of known accuracy in a majority vote), floored at 0
-  so that a labeller who answers at random counts for nothing; rho is the share of their
-  decisive answers that agree with the Bradley–Terry order fitted *without them* (so a
-  labeller cannot vouch for themselves), with a Beta(4, 1) prior: a labeller whose answers
-  meet no one else's keeps rho = 0.8;
+  reliability rho (the weight of a voter of known accuracy in a majority vote), so that a
+  labeller who answers at random counts for nothing; rho is the maximum a posteriori
+  probability that their answer is right, given the Bradley–Terry fit *without them* (so a
+  labeller cannot vouch for themselves): an answer the others' fit finds certain counts fully
+  for or against them, one it cannot decide counts little. A Beta(4, 1) prior keeps a
+  labeller with few answers near 0.8;
 * a few rounds alternate the fit and the weights.
 
 A pair's training label is the order of its two meshes' fitted strengths, which folds in every
@@ -72,7 +73,7 @@ def _strengths(comp: np.ndarray, alpha: float) -> np.ndarray:
     return np.asarray(choix.ilsr_pairwise_dense(comp, alpha=alpha, max_iter=500, tol=1e-8))
 
 
-def aggregate_answers(answers: Answers, alpha: float = 0.1, rounds: int = 4) -> Aggregate:
+def aggregate_answers(answers: Answers, alpha: float = 0.01, rounds: int = 4) -> Aggregate:
     """Combine noisy answers of several labellers.
 
     Args:
@@ -104,15 +105,12 @@ def aggregate_answers(answers: Answers, alpha: float = 0.1, rounds: int = 4) -> 
         updated = {}
         for name in labellers:
             others = rows_who != name
-            weight = rows_share[others] * np.array(
-                [_log_odds(reliability[w]) for w in rows_who[others]]
-            )
+            weight = rows_share[others] * _weights(reliability, rows_who[others])
             theta = _strengths(_counts(items, rows_w[others], rows_l[others], weight), alpha)
             mine = decisive & (who == name)
-            agree = float((theta[win[mine]] > theta[lose[mine]]).sum())
-            updated[name] = (agree + PRIOR_AGREE) / (mine.sum() + PRIOR_AGREE + PRIOR_DISAGREE)
+            updated[name] = _reliability(theta[win[mine]] - theta[lose[mine]])
         reliability = updated
-    weight = rows_share * np.array([_log_odds(reliability[w]) for w in rows_who])
+    weight = rows_share * _weights(reliability, rows_who)
     theta = _strengths(_counts(items, rows_w, rows_l, weight), alpha)
 
     lo, hi = np.minimum(a, b), np.maximum(a, b)
@@ -132,6 +130,33 @@ def aggregate_answers(answers: Answers, alpha: float = 0.1, rounds: int = 4) -> 
         reliability=reliability,
         unsure=int((kind == "unsure").sum()),
     )
+
+
+RHO_GRID = np.linspace(0.5, 0.999, 500)
+
+
+def _reliability(gap: np.ndarray) -> float:
+    """MAP reliability rho of a labeller from the others' strength gaps of their answers.
+
+    Under the others' fit, the labeller's answer is right with probability p = sigmoid(gap);
+    they give it with probability rho p + (1 - rho)(1 - p). The Beta prior's log density is
+    added, and rho is maximised over [0.5, 1) on a grid.
+
+    Args:
+        gap: (D,) winner's minus loser's strength, one per decisive answer of the labeller.
+    """
+    p = 1.0 / (1.0 + np.exp(-gap))[:, None]  # (D, 1)
+    rho = RHO_GRID[None, :]
+    loglik = np.log(rho * p + (1 - rho) * (1 - p)).sum(axis=0)
+    loglik += (PRIOR_AGREE - 1) * np.log(RHO_GRID) + (PRIOR_DISAGREE - 1) * np.log(1 - RHO_GRID)
+    return float(RHO_GRID[int(np.argmax(loglik))])
+
+
+def _weights(reliability: dict[str, float], who: np.ndarray) -> np.ndarray:
+    """(R,) log-odds weights of the answers' labellers, scaled to mean 1 (so that the
+    strengths keep the scale of one answer per comparison)."""
+    w = np.array([_log_odds(reliability[name]) for name in who])
+    return w / w.mean() if len(w) and w.mean() > 0 else w
 
 
 def _log_odds(rho: float) -> float:

@@ -90,7 +90,6 @@ def curve(args: argparse.Namespace) -> dict:
 
 def sliders(args: argparse.Namespace) -> dict:
     from diversity import load_system, template_control
-
     from rank3dgan.data import load_dataset
     from rank3dgan.evaluation.sample_distribution import distribution_report
     from rank3dgan.labels import hidden_values

@@ -212,3 +212,9 @@ class AnswersFile:
 
     def close(self) -> None:
         self._file.close()
+
+    def __enter__(self) -> AnswersFile:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

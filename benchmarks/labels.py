@@ -104,17 +104,16 @@ def sliders(args: argparse.Namespace) -> dict:
     hidden = hidden_values(dataset, args.hidden)
     for a in labelled:
         truth[:, dataset.attribute_names.index(a)] = hidden
-    known = np.isfinite(truth).all(axis=0)
-    names = [a for a, ok in zip(dataset.attribute_names, known, strict=True) if ok]
-    judged = dataclasses.replace(
-        dataset,
-        attributes=truth[:, known],
-        meta={**dataset.meta, "attribute_names": names},
-    )
     out = {"part": "sliders", "data": args.data, "hidden": args.hidden, "systems": {}}
     for spec in args.system:
         name, path = spec.split("=", 1)
         model = load_system(path)
+        # the system's attributes in its own order (template_control indexes truth by it)
+        names = list(model.attribute_names)
+        columns = [dataset.attribute_names.index(a) for a in names]
+        judged = dataclasses.replace(
+            dataset, attributes=truth[:, columns], meta={**dataset.meta, "attribute_names": names}
+        )
         t = time.perf_counter()
         report = distribution_report(model, judged, samples=args.samples)
         control = template_control(model, judged, sweeps=args.sweeps)

@@ -20,6 +20,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("geometry",),
     ("charts",),
     ("data",),
+    ("labels",),  # comparisons from people: reads datasets, renders meshes
     ("models",),
     ("trained",),
     ("baselines",),  # issue 12; absent until that package lands

@@ -54,7 +54,7 @@ def _cmd_label(args: argparse.Namespace) -> int:
 
 
 def _cmd_pairs_add(args: argparse.Namespace) -> int:
-    from rank3dgan.data.add_pairs import add_answer_pairs
+    from rank3dgan.labels.add_pairs import add_answer_pairs
 
     report = add_answer_pairs(args.data, args.answers, args.attribute, replace=args.replace)
     print(report.summary())

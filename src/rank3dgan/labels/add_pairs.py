@@ -22,6 +22,8 @@ import numpy as np
 from rank3dgan.data.dataset import DatasetWriter, file_sha256, load_dataset
 from rank3dgan.data.errors import DatasetError
 from rank3dgan.data.pairs import HOLDOUT, TRAIN, Pairs
+from rank3dgan.labels.aggregate import aggregate_answers
+from rank3dgan.labels.answers import AnswersError, read_answers
 
 
 @dataclass(frozen=True)
@@ -87,9 +89,6 @@ def add_answer_pairs(
         DatasetError: a malformed answers file (its row named), an attribute of that name
             already there, or answers that give no pair to train on. Nothing is written then.
     """
-    from rank3dgan.labels.aggregate import aggregate_answers
-    from rank3dgan.labels.answers import AnswersError, read_answers
-
     if not _is_word(attribute):
         raise DatasetError(f"attribute name {attribute!r} must be a word (letters, digits, _, -)")
     ds = load_dataset(data)

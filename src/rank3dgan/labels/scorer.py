@@ -106,38 +106,60 @@ def _ranks(x: np.ndarray) -> np.ndarray:
     return r
 
 
+def _newton(
+    diff: np.ndarray, target: np.ndarray, weight: np.ndarray, prior: float, w: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """MAP weights of a weighted logistic ranker with soft targets, and the Hessian there."""
+    eye = prior * np.eye(diff.shape[1])
+    for _ in range(25):
+        p = _sigmoid(diff @ w)
+        grad = diff.T @ (weight * (p - target)) + prior * w
+        hess = (diff * (weight * p * (1 - p))[:, None]).T @ diff + eye
+        step = np.linalg.solve(hess, grad)
+        w = w - step
+        if np.abs(step).max() < 1e-8:
+            break
+    p = _sigmoid(diff @ w)
+    return w, (diff * (weight * p * (1 - p))[:, None]).T @ diff + eye
+
+
 def fit_ranker(
     diff: np.ndarray,
     target: np.ndarray,
     weight: np.ndarray,
-    prior: float = 1.0,
-    iterations: int = 25,
+    prior: float = 10.0,
+    rounds: int = 8,
+    max_noise: float = 0.4,
 ) -> RankerFit:
-    """MAP logistic ranker by Newton's method, with its Laplace covariance.
+    """MAP logistic ranker that allows for wrong answers, with its Laplace covariance.
+
+    Answers are taken to be wrong (reversed) with an unknown rate eps. EM alternates the
+    posterior that each decisive answer is right, given the current ranker and eps, with a
+    Newton fit of the ranker to the answers as soft targets and eps as the mean posterior of
+    being wrong: an answer that contradicts a confident ranker pulls it less than a plain
+    logistic fit lets it.
 
     Args:
         diff: (P, K) feature differences x_left - x_right.
         target: (P,) 1 where left won, 0 where right won, 0.5 for "about the same".
         weight: (P,) weight of each comparison.
         prior: precision of the Gaussian prior on w.
+        rounds: EM rounds (0: a plain logistic fit).
+        max_noise: the largest eps considered.
 
     Returns:
         The fit (the prior alone when P = 0).
     """
-    k = diff.shape[1]
-    w = np.zeros(k)
-    eye = prior * np.eye(k)
-    hess = eye
-    for _ in range(iterations):
+    w, hess = _newton(diff, target, weight, prior, np.zeros(diff.shape[1]))
+    decisive = (target == 0) | (target == 1)
+    noise = 0.1
+    for _ in range(rounds if decisive.sum() >= 10 else 0):
         p = _sigmoid(diff @ w)
-        grad = diff.T @ (weight * (p - target)) + prior * w
-        hess = (diff * (weight * p * (1 - p))[:, None]).T @ diff + eye
-        step = np.linalg.solve(hess, grad)
-        w -= step
-        if np.abs(step).max() < 1e-8:
-            break
-    p = _sigmoid(diff @ w)
-    hess = (diff * (weight * p * (1 - p))[:, None]).T @ diff + eye
+        agree = np.where(target == 1, p, 1 - p)
+        right = (1 - noise) * agree / ((1 - noise) * agree + noise * (1 - agree))
+        soft = np.where(decisive, np.where(target == 1, right, 1 - right), target)
+        noise = float(np.clip(np.mean(1 - right[decisive]), 1e-3, max_noise))
+        w, hess = _newton(diff, soft, weight, prior, w)
     return RankerFit(w, np.linalg.inv(hess))
 
 

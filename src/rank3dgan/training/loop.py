@@ -100,6 +100,18 @@ def resolve(
     names = dataset.attribute_names
     attributes = names if config.attributes is None else config.attributes
     missing = [a for a in attributes if a not in names]
+    notes = []
+    chosen = "attributes" in (overrides or {}) or not isinstance(preset, str)
+    if missing and not chosen and names:
+        # A preset names the attributes it was tuned on; on a dataset that ranks others (an
+        # attribute from `rank3dgan pairs add`, a folder's CSV), it trains those instead.
+        notes.append(
+            f"the preset ranks {list(attributes)}, which {dataset.path} lacks; ranking its "
+            f"attributes {list(names)} instead (--set attributes=... to choose)"
+        )
+        attributes, missing = names, []
+        config = dataclasses.replace(config, attributes=tuple(names))
+        resolved["config"] = config_to_dict(config)
     if missing:
         raise TrainingError(
             f"{dataset.path}: dataset has attributes {list(names)}, not {missing}; prepare one "
@@ -114,7 +126,6 @@ def resolve(
         )
     structure = dataset.structure
     train_meshes = int((dataset.mesh_split == 0).sum())
-    notes = []
     if config.basis_size is not None and config.basis_size > train_meshes - 1:
         # A basis cannot have more directions than the training meshes span.
         size = max(1, train_meshes - 1)

@@ -88,6 +88,70 @@ def curve(args: argparse.Namespace) -> dict:
     }
 
 
+def latency(args: argparse.Namespace) -> dict:
+    """Milliseconds from posting an answer to having the next pair and both its pictures, over
+    HTTP against `start_label_server` on this machine, the pictures fetched in parallel."""
+    import concurrent.futures
+    import urllib.request
+
+    from rank3dgan.labels import LabelSession, hidden_values
+    from rank3dgan.labels.server import start_label_server
+
+    def post(url: str, body: dict) -> dict:
+        data = json.dumps(body).encode()
+        req = urllib.request.Request(url, data, {"Content-Type": "application/json"})
+        with urllib.request.urlopen(req) as r:
+            return json.loads(r.read())
+
+    def get(url: str) -> bytes:
+        with urllib.request.urlopen(url) as r:
+            return r.read()
+
+    with tempfile.TemporaryDirectory() as tmp:
+        session = LabelSession(args.data, "hidden", Path(tmp) / "a.csv", strategy=args.strategy)
+        values = hidden_values(session.dataset, args.hidden)
+        server = start_label_server(session)
+        threading_pool = concurrent.futures.ThreadPoolExecutor(2)
+        try:
+            url = server.url.rstrip("/")
+            who = json.loads(get(f"{url}/api/labeller"))["labeller"]
+            q = json.loads(get(f"{url}/api/next?labeller={who}"))
+            answer_ms, pictures_ms, total_ms = [], [], []
+            for _ in range(args.answers):
+                said = "left" if values[q["left"]] > values[q["right"]] else "right"
+                t0 = time.perf_counter()
+                q = post(f"{url}/api/answer", {"labeller": who, "pair": q["pair"], "answer": said})
+                t1 = time.perf_counter()
+                pics = [f"{url}/mesh/{q[side]}.png?az=0" for side in ("left", "right")]
+                list(threading_pool.map(get, pics))
+                t2 = time.perf_counter()
+                answer_ms.append(1000 * (t1 - t0))
+                pictures_ms.append(1000 * (t2 - t1))
+                total_ms.append(1000 * (t2 - t0))
+                time.sleep(args.think)  # the person looks at the pair before answering
+        finally:
+            threading_pool.shutdown()
+            server.stop()
+            session.close()
+
+    def stats(x: list[float]) -> dict:
+        a = np.asarray(x)
+        return {"median": float(np.median(a)), "p90": float(np.percentile(a, 90)),
+                "max": float(a.max())}  # fmt: skip
+
+    return {
+        "part": "latency",
+        "data": args.data,
+        "meshes": len(values),
+        "strategy": args.strategy,
+        "answers": args.answers,
+        "think_s": args.think,
+        "answer_to_next_pair_ms": stats(answer_ms),
+        "both_pictures_ms": stats(pictures_ms),
+        "answer_to_pictures_ms": stats(total_ms),
+    }
+
+
 def sliders(args: argparse.Namespace) -> dict:
     from diversity import load_system, template_control
     from rank3dgan.data import load_dataset
@@ -157,6 +221,12 @@ def main() -> None:
     c.add_argument("--counts", type=int, nargs="+", default=[25, 50, 100, 150, 200, 400, 800])
     c.add_argument("--flips", type=float, nargs="+", default=[0.0, 0.15, 0.3])
     c.add_argument("--seeds", type=int, default=3)
+    t = sub.add_parser("latency")
+    t.add_argument("--data", required=True)
+    t.add_argument("--hidden", default="muscle")
+    t.add_argument("--strategy", default="active")
+    t.add_argument("--answers", type=int, default=200)
+    t.add_argument("--think", type=float, default=1.0, help="seconds a person looks (1.0)")
     s = sub.add_parser("sliders")
     s.add_argument("--data", required=True)
     s.add_argument("--hidden", default="muscle")
@@ -164,11 +234,11 @@ def main() -> None:
     s.add_argument("--samples", type=int, default=200)
     s.add_argument("--sweeps", type=int, default=16)
     s.add_argument("--pictures", help="folder for one sweep picture per system")
-    for p in (c, s):
+    for p in (c, t, s):
         p.add_argument("--append", action="store_true", help="add to results/labels.jsonl")
         p.add_argument("--label", default="", help="row label")
     args = parser.parse_args()
-    result = (curve if args.part == "curve" else sliders)(args)
+    result = {"curve": curve, "latency": latency, "sliders": sliders}[args.part](args)
     result["label"] = args.label
     result["command"] = " ".join(sys.argv)
     print(json.dumps(result, default=float))

@@ -118,3 +118,21 @@ def test_two_labellers_get_different_pending_pairs(data, tmp_path):
     assert session.next_pair("ann")["pair"] == a["pair"]
     assert session.progress()["labellers"] == 1
     session.close()
+
+
+@pytest.mark.parametrize("strategy", ["active", "random"])
+def test_upcoming_names_the_pair_that_answer_then_draws(data, tmp_path, strategy):
+    session = LabelSession(data, "athletic", tmp_path / "a.csv", strategy=strategy, seed=2)
+    muscle = hidden_values(session.dataset, "muscle")
+    SimulatedLabeller(muscle).run(session, 30)  # past the random warm-up
+    q = session.next_pair("simulated")
+    for said in ("left", "right", "left", "left", "right"):
+        upcoming = session.upcoming("simulated")
+        asked = set(session.chooser.asked)
+        # one pair per answer it may get (the same pair twice where the answer cannot change
+        # it: a held-out or exploring question)
+        assert 2 <= len(upcoming) <= (4 if strategy == "active" else 2)
+        assert session.chooser.asked == asked  # looking ahead records nothing
+        q = session.answer("simulated", q["pair"], said)
+        assert {q["left"], q["right"]} <= set(upcoming)
+    session.close()

@@ -63,12 +63,24 @@ class PairChooser:
             keep &= np.array([(a, b) not in self.asked for a, b in zip(lo, hi, strict=True)])
         return ij[keep]
 
-    def choose(self, fit: RankerFit | None, trained_answers: int) -> tuple[int, int, int]:
+    def peek(self, fit: RankerFit | None, trained_answers: int) -> tuple[int, int]:
+        """The pair `choose` would return now, leaving the chooser as it is."""
+        state, questions = self.rng.bit_generator.state, self._questions
+        try:
+            left, right, _ = self.choose(fit, trained_answers, record=False)
+        finally:
+            self.rng.bit_generator.state, self._questions = state, questions
+        return left, right
+
+    def choose(
+        self, fit: RankerFit | None, trained_answers: int, record: bool = True
+    ) -> tuple[int, int, int]:
         """The next question.
 
         Args:
             fit: the current scorer (None before any answer).
             trained_answers: training answers so far.
+            record: add the pair to `asked` (False for a look ahead, `peek`).
 
         Returns:
             (left, right, split): two mesh indices, left shown on the left, and 0 for a
@@ -102,5 +114,6 @@ class PairChooser:
         else:
             pick = pairs[0]
         left, right = int(pick[0]), int(pick[1])
-        self.asked.add((min(left, right), max(left, right)))
+        if record:
+            self.asked.add((min(left, right), max(left, right)))
         return left, right, int(held)

@@ -223,6 +223,11 @@ class MeshPictures:
                 total += big[row::factor, col::factor]
         return ((total + factor * factor // 2) // (factor * factor)).astype(np.uint8)
 
+    def cached(self, k: int, azimuth: float = 0.0) -> bool:
+        """Whether `png` of mesh ``k`` at ``azimuth`` would come from the cache."""
+        with self._lock:
+            return (self._index(k), self.azimuth(azimuth)) in self._cache
+
     def png(self, k: int, azimuth: float = 0.0) -> bytes:
         """PNG bytes of `image`, from the cache when it was drawn before."""
         key = (self._index(k), self.azimuth(azimuth))

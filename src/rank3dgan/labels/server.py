@@ -23,9 +23,11 @@ from __future__ import annotations
 
 import json
 import math
+import queue
 import socket
 import sys
 import threading
+import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -85,12 +87,57 @@ def render_page(session: LabelSession, pictures: MeshPictures) -> bytes:
     return page.replace('"__CONFIG__"', literal, 1).encode("utf-8")
 
 
+class PictureWarmer:
+    """Draws the pictures a labeller may see next while they look at the current pair.
+
+    After each pair the server hands out, a background thread waits until the page has fetched
+    that pair's two pictures (so warming never delays what is on screen), then draws the
+    pictures of `LabelSession.upcoming` at the azimuth last asked for. A newer request
+    supersedes an older one.
+    """
+
+    WAIT_S = 2.0
+
+    def __init__(self, session: LabelSession, pictures: MeshPictures) -> None:
+        self.session = session
+        self.pictures = pictures
+        self.azimuth = 0.0
+        self._queue: queue.Queue = queue.Queue()
+        self._thread = threading.Thread(target=self._run, name="label-warm", daemon=True)
+        self._thread.start()
+
+    def request(self, labeller: str, question: dict) -> None:
+        self._queue.put((labeller, [question["left"], question["right"]]))
+
+    def stop(self) -> None:
+        self._queue.put(None)
+        self._thread.join(timeout=5)
+
+    def _run(self) -> None:
+        while (item := self._queue.get()) is not None:
+            labeller, current = item
+            deadline = time.monotonic() + self.WAIT_S
+            azimuth = self.azimuth
+            while time.monotonic() < deadline and self._queue.empty():
+                if all(self.pictures.cached(k, azimuth) for k in current):
+                    break
+                time.sleep(0.01)
+            try:
+                for k in self.session.upcoming(labeller):
+                    if not self._queue.empty():
+                        break
+                    self.pictures.png(k, self.azimuth)
+            except Exception:  # a warm-up failure must not stop the server; the page asks again
+                traceback.print_exc(file=sys.stderr)
+
+
 class _Server(ThreadingHTTPServer):
     """The HTTP server with the session, pictures and page its handlers use."""
 
     daemon_threads = True
     session: LabelSession
     pictures: MeshPictures
+    warmer: PictureWarmer
     page: bytes
     verbose: bool
 
@@ -269,9 +316,13 @@ class _Handler(BaseHTTPRequestHandler):
     def _labeller(self, path: str, query: dict) -> None:
         self._send_json(HTTPStatus.OK, {"labeller": self.server.session.new_labeller()})
 
+    def _question(self, labeller: str, question: dict) -> None:
+        self._send_json(HTTPStatus.OK, question)
+        self.server.warmer.request(labeller, question)
+
     def _next(self, path: str, query: dict) -> None:
         labeller = self._field(query, "labeller")
-        self._send_json(HTTPStatus.OK, self.server.session.next_pair(labeller))
+        self._question(labeller, self.server.session.next_pair(labeller))
 
     def _progress(self, path: str, query: dict) -> None:
         self._send_json(HTTPStatus.OK, self.server.session.progress())
@@ -281,11 +332,11 @@ class _Handler(BaseHTTPRequestHandler):
         labeller, pair, answer = (
             self._field(body, name) for name in ("labeller", "pair", "answer")
         )
-        self._send_json(HTTPStatus.OK, self.server.session.answer(labeller, pair, answer))
+        self._question(labeller, self.server.session.answer(labeller, pair, answer))
 
     def _undo(self, path: str, query: dict) -> None:
         labeller = self._field(self._body(), "labeller")
-        self._send_json(HTTPStatus.OK, self.server.session.undo(labeller))
+        self._question(labeller, self.server.session.undo(labeller))
 
     def _mesh(self, path: str, query: dict) -> None:
         pictures = self.server.pictures
@@ -311,6 +362,7 @@ class _Handler(BaseHTTPRequestHandler):
                 HTTPStatus.BAD_REQUEST, f"az must be a number of degrees, got {text!r}"
             )
         png = pictures.png(k, azimuth)
+        self.server.warmer.azimuth = azimuth
         self._send(HTTPStatus.OK, png, "image/png", cache=f"max-age={IMAGE_MAX_AGE}")
 
 
@@ -353,6 +405,7 @@ class LabelServer:
         if self._stopped.is_set():
             return
         self._stopped.set()
+        self.httpd.warmer.stop()
         self.httpd.shutdown()
         self.thread.join()
         self.httpd.server_close()
@@ -398,6 +451,7 @@ def start_label_server(
         ) from None
     httpd.session = session
     httpd.pictures = pictures
+    httpd.warmer = PictureWarmer(session, pictures)
     httpd.page = render_page(session, pictures)
     httpd.verbose = verbose
     bound_host, bound_port = httpd.server_address[:2]

@@ -115,17 +115,21 @@ class LabelSession:
             )
             self.chooser.asked.add((min(i, j), max(i, j)))
 
-    def _refit(self) -> None:
-        train = [g for g in self.given if g.split == TRAIN]
+    def _fit(self, given: list[_Given]) -> RankerFit:
+        train = [g for g in given if g.split == TRAIN]
         target, usable = answer_targets([g.answer for g in train])
         left = np.array([g.left for g in train], np.int64)[usable]
         right = np.array([g.right for g in train], np.int64)[usable]
         diff = self.features[left] - self.features[right]
-        self.fit = fit_ranker(diff, target[usable], np.ones(len(diff)), self.prior)
-        self._certainty = self.fit.certainty(self.features[self._probe]) if len(diff) else 0.0
+        return fit_ranker(diff, target[usable], np.ones(len(diff)), self.prior)
 
-    def _trained_answers(self) -> int:
-        return sum(g.split == TRAIN and g.answer != "unsure" for g in self.given)
+    def _refit(self) -> None:
+        self.fit = self._fit(self.given)
+        trained = any(g.split == TRAIN and g.answer != "unsure" for g in self.given)
+        self._certainty = self.fit.certainty(self.features[self._probe]) if trained else 0.0
+
+    def _trained_answers(self, given: list[_Given] | None = None) -> int:
+        return sum(g.split == TRAIN and g.answer != "unsure" for g in given or self.given)
 
     def _question(self, labeller: str) -> dict:
         if labeller not in self.pending:
@@ -206,6 +210,30 @@ class LabelSession:
             if last.split == TRAIN:
                 self._refit()
             return self._question(labeller)
+
+    def upcoming(self, labeller: str) -> list[int]:
+        """The meshes the labeller may be shown next, one pair per likely answer to the pending
+        question (left or right; one pair for random choice, which does not depend on it), so
+        that their pictures can be drawn while the person looks at the current pair.
+
+        The pairs are drawn exactly as `answer` would draw them, from a copy of the chooser's
+        random state: with no other labeller answering in between, one of them is the pair
+        that `answer` then returns. Nothing is recorded.
+        """
+        labeller = self._check_labeller(labeller)
+        with self.lock:
+            pending = self.pending.get(labeller)
+            if pending is None:
+                return []
+            _, left, right, split = pending
+            outcomes = ("left", "right") if self.chooser.strategy == "active" else ("left",)
+            meshes: list[int] = []
+            for outcome in outcomes:
+                given = [*self.given, _Given(-1, labeller, left, right, outcome, split)]
+                fit = self._fit(given) if split == TRAIN else self.fit
+                pair = self.chooser.peek(fit, self._trained_answers(given))
+                meshes += [m for m in pair if m not in meshes]
+            return meshes
 
     def progress(self) -> dict:
         """Counts and how sure the current ranking is (``text`` is one line for the page)."""

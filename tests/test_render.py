@@ -248,3 +248,43 @@ def test_save_png_refuses_bad_images_and_missing_folders(tmp_path):
 def test_views_constant_lists_every_view():
     for view in render.VIEWS:
         assert render.view_basis(view).shape == (3, 3)
+
+
+def test_face_colors_replace_the_style_colour():
+    verts, faces = _cube(1.0)
+    colors = np.zeros((len(faces), 3))
+    colors[:, 0] = 1.0  # every face pure red
+    image = render_views(verts, faces, size=32, style=PLAIN, face_colors=colors)
+    ink = image[_ink(image)]
+    assert (ink[:, 1:] == 0).all() and (ink[:, 0] > 0).all()
+    with pytest.raises(ValueError, match=r"face_colors must have shape \(F, 3\) = \(12, 3\)"):
+        render_views(verts, faces, face_colors=colors[:5])
+
+
+def test_projected_points_land_where_the_mesh_is_drawn():
+    verts, faces = _cube(1.0)
+    image = render_views(verts, faces, ("front", "side"), size=40, style=PLAIN)
+    pixels = render.project_points(verts, render.mesh_bounds([verts]), ("front", "side"), 40,
+                                   style=PLAIN)  # fmt: skip
+    assert pixels.shape == (8, 2, 2)
+    for k in range(2):  # the corners span the drawn square of each view
+        rows, cols = np.nonzero(_ink(image[:, 40 * k : 40 * (k + 1)]))
+        assert pixels[:, k, 0].min() == pytest.approx(40 * k + cols.min(), abs=1)
+        assert pixels[:, k, 0].max() == pytest.approx(40 * k + cols.max() + 1, abs=1)
+        assert pixels[:, k, 1].min() == pytest.approx(rows.min(), abs=1)
+        assert pixels[:, k, 1].max() == pytest.approx(rows.max() + 1, abs=1)
+
+
+def test_marked_vertex_is_drawn_and_named_only_where_seen():
+    mesh = trimesh.creation.icosphere(subdivisions=3)
+    verts = np.asarray(mesh.vertices)
+    front = int(np.argmin(verts[:, 1]))  # faces -y: seen from the front, hidden from the back
+    image = render.render_marked(verts, mesh.faces, [front], ["tip"], ("front", "back"), 128)
+    assert image.shape == (128, 256, 3)
+    red = (image[..., 0].astype(int) - image[..., 1] > 80) & (image[..., 0] > 150)
+    assert red[:, :128].sum() > 10 and red[:, 128:].sum() == 0
+    unnamed = render.render_marked(verts, mesh.faces, [front], [""], ("front", "back"), 128)
+    label = (image != unnamed).any(axis=-1)  # the text's pixels
+    assert label[:, :128].sum() > 5 and label[:, 128:].sum() == 0
+    with pytest.raises(ValueError, match="labels must name every marked vertex"):
+        render.render_marked(verts, mesh.faces, [front], [], ("front",), 32)

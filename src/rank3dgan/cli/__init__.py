@@ -1,8 +1,9 @@
 """Command-line interface: parses arguments and calls one library function per subcommand.
 
-One module per subcommand group (:mod:`.charts`, :mod:`.data`, :mod:`.training`, :mod:`.apps`,
-:mod:`.evaluation`, :mod:`.viewer`, :mod:`.baselines`), each with an ``add_parsers(sub)`` and
-its ``_cmd_*`` functions, which import the library only when they run (``--help`` stays fast).
+One module per subcommand group (:mod:`.charts`, :mod:`.structure`, :mod:`.data`,
+:mod:`.training`, :mod:`.apps`, :mod:`.evaluation`, :mod:`.viewer`, :mod:`.baselines`), each with
+an ``add_parsers(sub)`` and its ``_cmd_*`` functions, which import the library only when they run
+(``--help`` stays fast).
 
 Errors the user can fix (bad mesh, bad landmarks, missing files) print one ``error:`` line and
 exit with status 2; no traceback.
@@ -15,7 +16,17 @@ import sys
 from collections.abc import Sequence
 
 from rank3dgan import __version__
-from rank3dgan.cli import apps, baselines, charts, data, evaluation, labels, training, viewer
+from rank3dgan.cli import (
+    apps,
+    baselines,
+    charts,
+    data,
+    evaluation,
+    labels,
+    structure,
+    training,
+    viewer,
+)
 
 USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError, KeyError)
 
@@ -28,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"rank3dgan {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for group in (charts, data, labels, training, apps, evaluation, viewer, baselines):
+    for group in (charts, structure, data, labels, training, apps, evaluation, viewer, baselines):
         group.add_parsers(sub)
     return parser
 

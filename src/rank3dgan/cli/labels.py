@@ -85,7 +85,10 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     lab.add_argument("--port", type=int, default=8090, help="port (8090; 0 picks a free one)")
     lab.add_argument("--seed", type=int, default=0, help="seed of the pair choice (0)")
     lab.add_argument(
-        "--simulate", metavar="PARAM", help="answer from this hidden parameter (e.g. muscle)"
+        "--simulate",
+        metavar="PARAM",
+        help="answer from this hidden parameter of the dataset (e.g. muscle), or from one value"
+        " per mesh in a .npy file",
     )
     lab.add_argument("--answers", type=int, metavar="N", help="with --simulate: answers to give")
     lab.add_argument(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime
 import os
 import platform
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -13,10 +14,11 @@ import numpy as np
 
 import rank3dgan
 from rank3dgan.data.dataset import FORMAT, VERSION, Dataset, DatasetWriter, load_dataset
-from rank3dgan.data.errors import DatasetError, SourceError
-from rank3dgan.data.pairs import TRAIN, make_pairs, split_given_pairs, split_meshes
+from rank3dgan.data.errors import DatasetError, DatasetWarning, SourceError
+from rank3dgan.data.pair_split import crossing, dropped_answers_message, split_meshes_for_pairs
+from rank3dgan.data.pairs import TRAIN, Pairs, make_pairs, split_given_pairs, split_meshes
 from rank3dgan.data.registry import get_source
-from rank3dgan.data.source import MeshSource
+from rank3dgan.data.source import MeshSource, Samples
 
 # (meshes, pairs) as in the paper's Table 1 (bodies 15,000 / 5,000; faces 5,000 / 5,000).
 DEFAULT_COUNTS = {
@@ -54,6 +56,9 @@ def prepare_dataset(
         n_pairs: P (default per source; a folder uses all its CSV rows).
         attributes: ranked attributes (default: the source's first; a folder: all in its CSV).
         holdout: fraction of meshes, and of pairs, held out (pairs only among held-out meshes).
+            With a source's own pairs (a folder's CSV) the held-out meshes are chosen to cut
+            as few answers as possible (`split_meshes_for_pairs`); a `DatasetWarning` names
+            every answer dropped for crossing the split.
         label_noise: fraction of the training labels flipped.
         seed: seeds every random draw (same seed, same dataset, bit for bit).
         chart_size: chart resolution recorded for training (default per source).
@@ -112,19 +117,17 @@ def prepare_dataset(
             if progress is not None:
                 progress(min(s + batch, n), n)
 
-        mesh_split = split_meshes(n, holdout, rng_split)
         dropped = 0
         if samples.pairs is not None:
             if pair_gap is not None:
                 raise SourceError(
                     f"source {name} brings its own comparisons; drop the pair gap (--pair-gap)"
                 )
-            i, j, labels = samples.pairs
-            if n_pairs is not None and n_pairs < len(i):
-                keep = np.sort(rng_pairs.choice(len(i), n_pairs, replace=False))
-                i, j, labels = i[keep], j[keep], labels[keep]
-            pairs, dropped = split_given_pairs(i, j, labels, mesh_split, label_noise, rng_pairs)
+            mesh_split, pairs, dropped = _split_own_pairs(
+                samples, n, n_pairs, holdout, label_noise, rng_split, rng_pairs
+            )
         else:
+            mesh_split = split_meshes(n, holdout, rng_split)
             pairs = make_pairs(
                 samples.ends,
                 attr,
@@ -172,6 +175,42 @@ def prepare_dataset(
             template.part_labels, meta,
         )  # fmt: skip
     return load_dataset(path)
+
+
+def _split_own_pairs(
+    samples: Samples,
+    n: int,
+    n_pairs: int | None,
+    holdout: float,
+    label_noise: float,
+    rng_split: np.random.Generator,
+    rng_pairs: np.random.Generator,
+) -> tuple[np.ndarray, Pairs, int]:
+    """Split a source's own comparisons, holding out meshes that cut few answers.
+
+    Every answer dropped for crossing the split is named in one `DatasetWarning`.
+
+    Returns:
+        The (N,) mesh split, the kept pairs and the number of pairs dropped.
+    """
+    i, j, labels = samples.pairs
+    rows = samples.pair_rows
+    if rows is None:  # a source without a file: number the pairs instead
+        rows = np.where(labels >= 0, np.arange(len(i))[:, None] + 1, -1)
+    if n_pairs is not None and n_pairs < len(i):
+        keep = np.sort(rng_pairs.choice(len(i), n_pairs, replace=False))
+        i, j, labels, rows = i[keep], j[keep], labels[keep], rows[keep]
+    answers = (labels >= 0).sum(axis=1)
+    mesh_split = split_meshes_for_pairs(n, holdout, i, j, answers, rng_split)
+    pairs, dropped = split_given_pairs(i, j, labels, mesh_split, label_noise, rng_pairs)
+    if dropped:
+        names = samples.info.get("files") or [f"mesh {k}" for k in range(n)]
+        message = dropped_answers_message(
+            i, j, labels, rows, crossing(i, j, mesh_split), names, samples.attribute_names,
+            samples.info.get("pairs_file", "the pairs"),
+        )  # fmt: skip
+        warnings.warn(message, DatasetWarning, stacklevel=3)
+    return mesh_split, pairs, dropped
 
 
 def _provenance(name: str) -> dict[str, Any]:

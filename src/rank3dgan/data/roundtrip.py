@@ -14,27 +14,24 @@ import numpy as np
 from rank3dgan.charts.multichart import build_chart_operators
 from rank3dgan.charts.roundtrip import UNITS_TO_MM, roundtrip
 from rank3dgan.charts.structure import ChartStructure, StructureError
+from rank3dgan.data.builtin_topology import builtin_template, match_builtin_topology
 from rank3dgan.data.dataset import load_dataset
-from rank3dgan.data.registry import get_source
 from rank3dgan.geometry.mesh import load_mesh
 
-BUILTIN_TEMPLATES = ("anny-body", "anny-body-lite", "anny-face")
 
-
-def builtin_structure(faces: np.ndarray) -> ChartStructure | None:
+def builtin_structure(faces: np.ndarray, n_verts: int | None = None) -> ChartStructure | None:
     """The shipped structure of the built-in template with exactly these faces, if any.
 
     Args:
         faces: shape (F, 3).
+        n_verts: V (default: the highest vertex id in the faces + 1).
 
     Returns:
         The structure of the matching anny template, or None.
     """
-    for name in BUILTIN_TEMPLATES:
-        template = get_source(name).template()
-        if template.faces.shape == faces.shape and np.array_equal(template.faces, faces):
-            return template.structure
-    return None
+    n_verts = int(faces.max()) + 1 if n_verts is None else n_verts
+    name = match_builtin_topology(n_verts, faces)
+    return None if name is None else builtin_template(name).structure
 
 
 def roundtrip_file(
@@ -51,7 +48,7 @@ def roundtrip_file(
     """
     mesh = load_mesh(mesh_path)
     if structure is None:
-        structure = builtin_structure(mesh.faces)
+        structure = builtin_structure(mesh.faces, len(mesh.verts))
         if structure is None:
             raise StructureError(
                 f"{mesh.name}: give the chart structure: --landmarks VERTEX_ID ... and --triplets"

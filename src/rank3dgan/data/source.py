@@ -68,6 +68,9 @@ class Samples:
     """(A,) unit of each attribute (e.g. ``"phenotype"``, ``"degree"``)."""
     info: dict[str, Any] = field(default_factory=dict)
     """Extra provenance (sampling ranges, model version)."""
+    pair_rows: np.ndarray | None = None
+    """(P, A) int64 line of the pairs file each label of `pairs` came from (−1: not compared),
+    so that a dropped answer can be named; None for sources without a file."""
 
 
 class MeshSource(Protocol):

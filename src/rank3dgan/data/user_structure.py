@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from rank3dgan.atomic import atomic_path
 from rank3dgan.data.errors import DatasetError
 from rank3dgan.data.source import Structure
 
@@ -21,7 +23,10 @@ def read_structure_json(path: str | Path, n_verts: int) -> Structure:
     """
     path = Path(path)
     if not path.exists():
-        raise DatasetError(f"{path}: structure file missing; write landmarks and triplets there")
+        raise DatasetError(
+            f"{path}: structure file missing; write its landmarks and triplets (docs/own-data.md)"
+            f" or propose them with 'rank3dgan structure propose MESH --out {path}'"
+        )
     try:
         d = json.loads(path.read_text())
         lm = {str(k): int(v) for k, v in d["landmarks"].items()}
@@ -39,6 +44,47 @@ def read_structure_json(path: str | Path, n_verts: int) -> Structure:
     if bad:
         raise DatasetError(f"{path}: landmarks {bad} are outside the mesh's {n_verts} vertices")
     return Structure.from_names(lm, groups, kind)
+
+
+def structure_record(structure: Structure, **extra: Any) -> dict[str, Any]:
+    """A structure file's content: what `read_structure_json` reads, with `extra` keys after.
+
+    Returns:
+        ``{"kind", "landmarks": {name: vertex_id}, "triplets" | "quadruplets": [[names]], ...}``.
+    """
+    names = structure.landmark_names
+    key = "quadruplets" if structure.kind == "disk" else "triplets"
+    return {
+        "kind": structure.kind,
+        "landmarks": dict(zip(names, structure.landmarks, strict=True)),
+        key: [[names[k] for k in chart] for chart in structure.charts],
+        **extra,
+    }
+
+
+def write_structure_json(path: str | Path, record: dict[str, Any]) -> Path:
+    """Write a structure file atomically (a temporary file beside it, then ``os.replace``)."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        tmp.write_text(_dump(record))
+    return path
+
+
+def _dump(record: dict[str, Any]) -> str:
+    """JSON with one landmark or chart a line."""
+    lines = []
+    for key, value in record.items():
+        if isinstance(value, dict) and value:
+            items = [f"  {json.dumps(k)}: {json.dumps(v)}" for k, v in value.items()]
+        elif isinstance(value, list) and value and isinstance(value[0], list):
+            items = [f"  {json.dumps(v)}" for v in value]
+        else:
+            lines.append(f" {json.dumps(key)}: {json.dumps(value)}")
+            continue
+        bracket = "{}" if isinstance(value, dict) else "[]"
+        inner = ",\n".join(items)
+        lines.append(f" {json.dumps(key)}: {bracket[0]}\n{inner}\n {bracket[1]}")
+    return "{\n" + ",\n".join(lines) + "\n}\n"
 
 
 def structure_from_arrays(

@@ -55,11 +55,24 @@ class SimulatedLabeller:
 
 
 def hidden_values(dataset, name: str) -> np.ndarray:
-    """(N,) a dataset's source parameter or attribute by name.
+    """(N,) a dataset's source parameter or attribute by name, or one value per mesh read
+    from a ``.npy`` file (for a folder of your own meshes whose hidden quantity you know).
 
     Raises:
-        LabelError: the dataset has neither a parameter nor a known attribute of that name.
+        LabelError: the dataset has neither a parameter nor a known attribute of that name,
+            or the file does not hold N finite values.
     """
+    if name.endswith(".npy"):
+        try:
+            values = np.load(name, allow_pickle=False).astype(np.float64)
+        except (OSError, ValueError) as e:
+            raise LabelError(f"{name}: unreadable values file ({e})") from None
+        if values.shape != (len(dataset),) or not np.isfinite(values).all():
+            raise LabelError(
+                f"{name}: needs {len(dataset)} finite values (one per mesh of {dataset.path}), "
+                f"found shape {values.shape}"
+            )
+        return values
     params = list(dataset.meta.get("param_names", []))
     if name in params:
         return np.asarray(dataset.params[:, params.index(name)], np.float64)

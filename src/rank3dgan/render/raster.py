@@ -263,8 +263,9 @@ def _shade_view(
     scale: float,
     size: int,
     style: RenderStyle,
+    face_colors: np.ndarray | None = None,
 ) -> np.ndarray:
-    """One view as a float image (size, size, 3) in [0, 1]."""
+    """One view as a float image (size, size, 3) in [0, 1]; ``face_colors`` (F, 3) or None."""
     view = verts @ basis.T  # (V, 3) right, up, back
     points = np.empty_like(view)
     points[:, 0] = (view[:, 0] - centre[0]) * scale + 0.5 * size
@@ -291,7 +292,8 @@ def _shade_view(
     light = light / np.linalg.norm(light)
     lambert = np.clip((normal @ light) * facing, 0.0, 1.0)
     intensity = style.ambient + (1.0 - style.ambient) * lambert  # (P,)
-    image[covered] = intensity[:, None] * np.asarray(style.color)[None, :]
+    albedo = np.asarray(style.color)[None, :] if face_colors is None else face_colors[face]
+    image[covered] = intensity[:, None] * albedo
     return image
 
 
@@ -320,6 +322,7 @@ def render_views(
     front_axis: str | None = None,
     bounds: Any = None,
     style: RenderStyle = RenderStyle(),
+    face_colors: Any = None,
 ) -> np.ndarray:
     """Render one mesh in several orthographic views placed side by side, on white.
 
@@ -336,16 +339,21 @@ def render_views(
         bounds: (2, 3) min and max xyz framed by the camera; ``None`` frames this mesh. Pass the
             bounds of a whole set (``mesh_bounds``) to draw every mesh with the same camera.
         style: colour, light and anti-aliasing.
+        face_colors: (F, 3) RGB albedo in [0, 1] per face (e.g. to mark points), instead of
+            ``style.color``; ``None`` draws every face in ``style.color``.
 
     Returns:
         (size, size * len(views), 3) uint8 RGB image.
     """
     verts = _check_verts(verts)
     faces = _check_faces(faces, len(verts))
-    if isinstance(views, str):
-        views = (views,)
-    if not views:
-        raise ValueError("views must name at least one view, e.g. ('front', 'side')")
+    if face_colors is not None:
+        face_colors = _as_numpy(face_colors).astype(np.float64)
+        if face_colors.shape != (len(faces), 3):
+            raise ValueError(
+                f"face_colors must have shape (F, 3) = ({len(faces)}, 3), got {face_colors.shape}"
+            )
+    views = _check_views(views)
     if int(size) < 1 or int(style.antialias) < 1:
         raise ValueError(f"size and antialias must be positive, got {size} and {style.antialias}")
     bounds = mesh_bounds([verts]) if bounds is None else _check_bounds(bounds)
@@ -355,13 +363,53 @@ def render_views(
     scale, centres = _projected_frame(bounds, bases, big, style.margin)
     normals = _vertex_normals(verts, faces)
     tiles = [
-        _shade_view(verts, faces, normals, basis, centre, scale, big, style)
+        _shade_view(verts, faces, normals, basis, centre, scale, big, style, face_colors)
         for basis, centre in zip(bases, centres, strict=True)
     ]
     image = np.concatenate(tiles, axis=1)  # (big, big * views, 3)
     if factor > 1:  # box-filter the supersampled image down
         image = image.reshape(size, factor, size * len(views), factor, 3).mean(axis=(1, 3))
     return np.round(np.clip(image, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def project_points(
+    points: Any,
+    bounds: Any,
+    views: Sequence[str] = ("front", "side"),
+    size: int = 256,
+    up_axis: str = "z",
+    front_axis: str | None = None,
+    style: RenderStyle = RenderStyle(),
+) -> np.ndarray:
+    """Where points land in the picture `render_views` draws with the same camera.
+
+    Args:
+        points: (M, 3) positions.
+        bounds: (2, 3) the box `render_views` framed (its default is ``mesh_bounds([verts])``).
+        views, size, up_axis, front_axis, style: as given to `render_views`.
+
+    Returns:
+        (M, len(views), 2) float ``x, y`` pixel coordinates in the whole picture (x right, y
+        down; view k spans columns ``k * size`` to ``(k + 1) * size``).
+    """
+    points = _check_verts(points, "points")
+    bounds = _check_bounds(bounds)
+    views = _check_views(views)
+    bases = [view_basis(view, up_axis, front_axis) for view in views]
+    scale, centres = _projected_frame(bounds, bases, int(size), style.margin)
+    pixels = np.empty((len(points), len(views), 2))
+    for k, (basis, centre) in enumerate(zip(bases, centres, strict=True)):
+        view = points @ basis.T  # (M, 3) right, up, back
+        pixels[:, k, 0] = (view[:, 0] - centre[0]) * scale + (k + 0.5) * size
+        pixels[:, k, 1] = 0.5 * size - (view[:, 1] - centre[1]) * scale
+    return pixels
+
+
+def _check_views(views: Sequence[str] | str) -> tuple[str, ...]:
+    views = (views,) if isinstance(views, str) else tuple(views)
+    if not views:
+        raise ValueError("views must name at least one view, e.g. ('front', 'side')")
+    return views
 
 
 def _mesh_list(meshes: Sequence[Any] | np.ndarray) -> list[Any]:

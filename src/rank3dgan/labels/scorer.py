@@ -143,8 +143,9 @@ def fit_ranker(
     being wrong: an answer that contradicts a confident ranker pulls it less than a plain
     logistic fit lets it. (eps trades off against the ranker's scale, so it is a robustness
     device, not a measurement of the labellers: at 15% and 30% simulated flips it settles near
-    4% alike.) On the benchmark's 30%-flip rows EM raised the held-out Spearman after 150
-    active answers from 0.72 to 0.81; at 15% it changed nothing.
+    4% alike.) At 30% simulated flips EM raised the held-out Spearman of
+    ``benchmarks/labels.py curve`` from 0.80 to 0.84 at 200 active answers and from 0.88 to
+    0.91 at 400; at 15% it changed nothing.
 
     Args:
         diff: (P, K) feature differences x_left - x_right.

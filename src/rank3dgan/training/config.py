@@ -1,4 +1,4 @@
-"""Training presets (DESIGN.md §4, §5) and ``--set KEY=VALUE`` parsing.
+"""Training presets (docs/training.md) and ``--set KEY=VALUE`` parsing.
 
 The configuration dataclass itself, with its checkpoint form, is in :mod:`rank3dgan.trained.config`
 (re-exported here); ``--set KEY=VALUE`` overrides any field (:func:`apply_overrides`).
@@ -60,14 +60,14 @@ _BODY_CPU = dict(
     pairs_share_z=True,
     lr_generator=2e-4,
     lr_critic=2e-4,
-    # The control issue's ablation (benchmarks/results/control.md): G emits 64 coefficients
+    # The slider ablation (benchmarks/results/control.md): G emits 64 coefficients
     # of the training meshes' PCA basis instead of pixels. At the same steps and seed it is
     # the only recipe that met the slider targets: meshes stay in the data's span (nearest
     # real ~1x held-out) and r moves volume by ~2 SD with little height leakage; the pixel
     # head drifts away from the data while its rank loss grows. The calibration maps the
     # slider onto the real score range.
     generator_output="basis:64",
-    # The distribution issue's ablation (benchmarks/results/diversity.md): the chart critic
+    # The diversity ablation (benchmarks/results/diversity.md): the chart critic
     # alone drops modes (COV 0.40, 1-NNA 0.78 on 300 random samples). G now starts as the
     # Gaussian on the whitened coefficients (latent_skip); a cheap MLP critic on the metric
     # coefficients, with minibatch std, takes 5 steps per generator step, and its rank head
@@ -75,14 +75,14 @@ _BODY_CPU = dict(
     # penalty keeps r from moving the mesh more than the ranking needs. At step 600 of the
     # same seed: COV 0.54, 1-NNA 0.58, volume +1.0 SD, height leakage 0.07.
     latent_skip=True,
-    # Round five (benchmarks/results/diversity.md): G starts at each whitened coefficient's own
+    # benchmarks/results/diversity.md: G starts at each whitened coefficient's own
     # real distribution instead of the Gaussian, whose tails leave anny's bounded phenotypes.
     # lite3000, 1,200 steps, same seed: random samples 1.76x -> 1.41x from real, COV / 1-NNA
     # 0.51 / 0.59 -> 0.59 / 0.55, held-out rank accuracy 0.85 -> 1.00. Where the attributes
     # split the data into clusters (raised arms; the face's age, gender and fat, each
     # two-humped) G then cannot carry r across them: train those with
     # --set latent_start=conditional:10, which starts G at the data's mixture given the score
-    # r asks for (round six: arms-raised-cpu, face-age-gender-cpu; models/README.md).
+    # r asks for (the arms-raised-cpu and face-age-gender-cpu presets; models/README.md).
     latent_start="marginals",
     coefficient_critic_weight=1.0,
     coefficient_critic_steps=5,
@@ -91,13 +91,13 @@ _BODY_CPU = dict(
     coefficient_rank_weight=1.0,
     chart_critic_every=4,
     least_change_weight=0.05,
-    # The editing issue (benchmarks/results/editing.md): a loss that puts the scorer's score of
+    # The editing ablation (benchmarks/results/editing.md): a loss that puts the scorer's score of
     # G(z, r) at the real quantile (r + 1) / 2 makes r mean the attribute whatever z is. At
     # step 600 of lite3000: transfer carries 99% of the weight difference (95-103%), edit --to
     # lands 0.02 from its quantile, r* Spearman 0.993; COV 0.56, 1-NNA 0.57, volume +1.58 SD,
     # height leakage 0.02 (without it, the shipped model: 81%, 0.075, 0.856 via E).
     quantile_weight=1.0,
-    # The distribution issue, round eight (benchmarks/results/mean_fid_draws_body_weight.json):
+    # benchmarks/results/mean_fid_draws_body_weight.json:
     # the ranked G's samples share an offset from the real mean (2.2 mm per vertex on the
     # lite body) that mean-FID sees; re-centring after the GAN (training.recentre) took
     # body-weight-cpu's mean-FID from 0.0058 to 0.0035 (unconditional 0.0021).
@@ -135,7 +135,7 @@ _FACE_CPU = dict(
 )
 
 TRAIN_PRESETS: dict[str, TrainConfig] = {
-    # Reference human model (reference-code.md §1) on anny-body: the 26 charts of the shipped
+    # The paper's human model on anny-body: the 26 charts of the shipped
     # structure at 64^2, batch 64 (32 pairs), 100 epochs, landmark layer from epoch 50.
     "paper-body64": TrainConfig(data_source="anny-body", chart_size=64, sample_every=2000),
     # Reference face model: one disk chart at 128^2, 800 epochs, no landmark layer.
@@ -148,7 +148,7 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
         landmark_start_epoch=None,
         sample_every=2000,
     ),
-    # 2 CPU cores, <= 45 min (notes/cpu-feasibility.md): lite body, 24 charts at 32^2, one conv
+    # 2 CPU cores, <= 45 min: lite body, 24 charts at 32^2, one conv
     # per block, orbit mean, residual normalisation, 32 singles + 16 pairs, Adam 2e-4,
     # shared-z generated pairs.
     "cpu-body": TrainConfig(**_BODY_CPU),
@@ -156,15 +156,49 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
     # need more than 32^2 pixels), half the body's widths: about 1/4 of its FLOPs per step.
     "cpu-face": TrainConfig(**_FACE_CPU),
 }
-# The paper's convolutional chart head on the CPU body preset (the pixel head of the control
-# issue's ablation; the coefficient critic needs basis coefficients, so it is off).
+# The paper's convolutional chart head on the CPU body preset (the pixel head of the
+# slider ablation; the coefficient critic needs basis coefficients, so it is off).
 TRAIN_PRESETS["cpu-body-charts"] = TrainConfig(
     **{**_BODY_CPU, **COEFFICIENT_OPTIONS_OFF, "generator_output": "charts"}
 )
 for _name in ("paper-body64", "paper-face128", "cpu-body", "cpu-face"):
-    # Unconditional baselines (evaluation issue): the same model without ranking.
+    # Unconditional baselines: the same model without ranking.
     TRAIN_PRESETS[f"{_name}-uncond"] = dataclasses.replace(TRAIN_PRESETS[_name], attributes=())
 """Named training configurations (``rank3dgan train --preset NAME``)."""
+
+_SHIPPED_LOGGING = dict(snapshot_every=300, eval_every=300, sample_every=600)
+SHIPPED_PRESETS: dict[str, TrainConfig] = {
+    # One per file in models/, named after it: its card's recipe is `rank3dgan prepare ...`
+    # then `rank3dgan train --preset NAME`, and tests/training/test_shipped_presets.py checks
+    # that each file's stored configuration is its preset's (apart from the seed).
+    "body-weight-cpu": dataclasses.replace(
+        TRAIN_PRESETS["cpu-body"], steps=600, adversarial_loss="non-saturating", **_SHIPPED_LOGGING
+    ),
+    "face-happy-cpu": dataclasses.replace(
+        TRAIN_PRESETS["cpu-face"],
+        steps=600,
+        adversarial_loss="non-saturating",
+        calibration_codes=64,
+        **_SHIPPED_LOGGING,
+    ),
+    "arms-raised-cpu": dataclasses.replace(
+        TRAIN_PRESETS["cpu-body"], attributes=("raised_arms",), latent_start="conditional:10"
+    ),
+    "body-weight-gender-cpu": dataclasses.replace(
+        TRAIN_PRESETS["cpu-body"],
+        attributes=("weight", "gender"),
+        recentre=False,
+        **_SHIPPED_LOGGING,
+    ),  # fmt: skip
+    "face-age-gender-cpu": dataclasses.replace(
+        TRAIN_PRESETS["cpu-face"],
+        attributes=("age", "gender", "fat"),
+        latent_start="conditional:20",
+        steps=600,
+        snapshot_every=300,
+    ),
+}
+TRAIN_PRESETS.update(SHIPPED_PRESETS)
 
 
 def get_preset(name: str) -> TrainConfig:

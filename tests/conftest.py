@@ -25,7 +25,7 @@ rest."""
 ANNY_FREE = frozenset(
     f"tests/{name}.py"
     for name in (
-        "test_layering", "test_render",
+        "test_docs", "test_layering", "test_render",
         "baselines/test_atlasnet", "baselines/test_gmm", "baselines/test_linear",
         "baselines/test_voxel",
         "charts/test_normalize", "charts/test_picture", "charts/test_structure_alignment",
@@ -47,6 +47,8 @@ RANK3DGAN_CACHE=/proc/none, where any anny load fails."""
 
 SLOW = (
     "tests/training/test_train.py",
+    "tests/labels/test_own_data_walkthrough.py",
+    "tests/data/test_anny_cache.py",
     "tests/apps/test_shipped.py",
     "tests/cli/test_cli_data.py",
     "tests/evaluation/test_slider_measures.py",

@@ -9,7 +9,7 @@ of a 290 s build, measured with anny 0.6.2). :func:`read_blend_shape` reads the 
 few vectorised numpy calls and gives the same tensors, bit for bit; anny's build uses it (see
 :func:`_import_anny`), so a fresh machine builds in well under a minute.
 
-Rules from notes/anny.md: set ANNY_CACHE_DIR before importing anny; never use the topologies
+Rules for anny (measured): set ANNY_CACHE_DIR before importing anny; never use the topologies
 ``smpl``/``smplx`` (they download non-commercial data); use ``skinning_method="lbs"`` (the default
 imports warp, which prints to stdout).
 """
@@ -138,24 +138,63 @@ def prune_cache() -> list[Path]:
     return removed
 
 
+@contextlib.contextmanager
+def _cache_lock(root: Path):
+    """An exclusive lock on the cache for this process (``fcntl.flock`` on ``anny.lock``
+    beside it), so that processes started together build it once: the others wait, then find
+    it ready. Where ``fcntl`` is missing (not POSIX) there is no lock."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - Windows
+        yield
+        return
+    root.parent.mkdir(parents=True, exist_ok=True)
+    with open(root.parent / f"{root.name}.lock", "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _is_ready(root: Path) -> bool:
+    ready = root / _READY
+    if not ready.exists():
+        return False
+    try:
+        files = json.loads(ready.read_text())["files"]
+    except (json.JSONDecodeError, KeyError, TypeError):
+        return False
+    return all((root / f).exists() for f in files)
+
+
 def ensure_cache() -> Path:
     """Build every model the project uses if the cache lacks one, then prune it.
+
+    Safe across processes: the build runs under `_cache_lock`, and the file that marks the
+    cache ready is written last, atomically, so a process never sees a half-built cache as
+    ready nor prunes files another one is reading.
 
     Returns:
         The cache directory.
     """
     root = cache_dir()
-    ready = root / _READY
-    if ready.exists():
-        files = json.loads(ready.read_text())["files"]
-        if all((root / f).exists() for f in files):
+    if _is_ready(root):
+        return root
+    with _cache_lock(root):
+        if _is_ready(root):  # another process built it while this one waited
             return root
-    root.mkdir(parents=True, exist_ok=True)
-    for topology in MODEL_KWARGS:
-        _build(topology)
-    files = sorted(str(p.relative_to(root)) for p in root.glob("v*/build_compact_*.safetensors"))
-    prune_cache()
-    ready.write_text(json.dumps({"files": files, "models": MODEL_KWARGS}, indent=1))
+        root.mkdir(parents=True, exist_ok=True)
+        print(f"rank3dgan: building the anny model cache in {root} (once)", file=sys.stderr)
+        for topology in MODEL_KWARGS:
+            _build(topology)
+        files = sorted(
+            str(p.relative_to(root)) for p in root.glob("v*/build_compact_*.safetensors")
+        )
+        prune_cache()
+        tmp = root / f"{_READY}.tmp-{os.getpid()}"
+        tmp.write_text(json.dumps({"files": files, "models": MODEL_KWARGS}, indent=1))
+        os.replace(tmp, root / _READY)
     return root
 
 

@@ -7,46 +7,19 @@ Skipped only where /usr/bin/chromium is absent (``make test`` installs it with a
 
 from __future__ import annotations
 
-import shutil
-
 import pytest
 
+from chromium import chromium_page, needs_chromium
 from rank3dgan.labels import LabelSession, read_answers
 from rank3dgan.labels.pictures import MeshPictures
 from rank3dgan.labels.server import start_label_server
 
-CHROMIUM = "/usr/bin/chromium"
-FLAGS = [  # as tests/viewer/test_browser.py; with --headless, which Playwright's headless=True adds
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--no-first-run",
-]
-
-pytestmark = pytest.mark.skipif(
-    shutil.which(CHROMIUM) is None,
-    reason=f"Chromium is absent ({CHROMIUM}); `make test` installs Debian's chromium",
-)
-
-
-@pytest.fixture(scope="module")
-def label_dataset(build_once):
-    """A 40-mesh anny-body-lite dataset directory, built once per run (as in test_server.py)."""
-    from rank3dgan.data import prepare_dataset
-
-    def make(folder):
-        prepare_dataset(
-            "anny-body-lite", folder / "data", n_meshes=40, n_pairs=20, attributes=("weight",),
-            seed=0,
-        )  # fmt: skip
-
-    return build_once("label-data", make) / "data"
+pytestmark = needs_chromium
 
 
 @pytest.fixture
-def server(label_dataset, tmp_path):
-    session = LabelSession(label_dataset, "weight", tmp_path / "answers.csv")
+def server(label_data, tmp_path):
+    session = LabelSession(label_data, "weight", tmp_path / "answers.csv")
     pictures = MeshPictures.for_dataset(session.dataset, size=160)
     server = start_label_server(session, pictures=pictures)
     yield server
@@ -56,19 +29,8 @@ def server(label_dataset, tmp_path):
 
 @pytest.fixture
 def page(tmp_path):
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as playwright:
-        context = playwright.chromium.launch_persistent_context(
-            tmp_path / "profile",  # a fresh --user-data-dir
-            executable_path=CHROMIUM,
-            headless=True,
-            args=FLAGS,
-            viewport={"width": 1100, "height": 800},
-        )
-        context.set_default_timeout(60_000)  # two busy cores: be patient
-        yield context.new_page()
-        context.close()
+    with chromium_page(tmp_path / "profile", viewport={"width": 1100, "height": 800}) as page:
+        yield page
 
 
 def settled(page, other_than: str | None = None) -> dict:

@@ -30,17 +30,10 @@ ATTRIBUTE = "weight"
 
 
 @pytest.fixture(scope="module")
-def label_dataset(build_once):
-    """A 40-mesh anny-body-lite dataset directory, built once per run."""
-    from rank3dgan.data import load_dataset, prepare_dataset
+def label_dataset(label_data):
+    from rank3dgan.data import load_dataset
 
-    def make(folder):
-        prepare_dataset(
-            "anny-body-lite", folder / "data", n_meshes=40, n_pairs=20, attributes=(ATTRIBUTE,),
-            seed=0,
-        )  # fmt: skip
-
-    return load_dataset(build_once("label-data", make) / "data")
+    return load_dataset(label_data)
 
 
 @pytest.fixture(scope="module")

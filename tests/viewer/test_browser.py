@@ -8,26 +8,15 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-CHROMIUM = os.environ.get("RANK3DGAN_CHROMIUM", "/usr/bin/chromium")
-FLAGS = [  # with --headless, which Playwright's headless=True adds
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--no-first-run",
-]
+from chromium import chromium_page, needs_chromium
 
-pytestmark = pytest.mark.skipif(
-    shutil.which(CHROMIUM) is None,
-    reason=f"Chromium is absent ({CHROMIUM}); `make test` installs Debian's chromium",
-)
+pytestmark = needs_chromium
 
 
 def wait_for(condition, timeout: float = 60.0, what: str = "condition") -> None:
@@ -49,22 +38,10 @@ def app(viewer_checkpoint):
 
 @pytest.fixture
 def page(tmp_path):
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as playwright:
-        context = playwright.chromium.launch_persistent_context(
-            tmp_path / "profile",  # a fresh --user-data-dir
-            executable_path=CHROMIUM,
-            headless=True,
-            args=FLAGS,
-            accept_downloads=True,
-            viewport={"width": 1280, "height": 900},
-        )
-        # Headless Chromium renders WebGL in software: on two busy cores one key press on a
-        # slider took 1-3 s, the first up to 11 s (measured), so 20 s timed out in the suite.
-        context.set_default_timeout(60_000)
-        yield context.new_page()
-        context.close()
+    with chromium_page(
+        tmp_path / "profile", accept_downloads=True, viewport={"width": 1280, "height": 900}
+    ) as page:
+        yield page
 
 
 def test_slider_download_and_upload_in_chromium(app, page, tmp_path):

@@ -9,7 +9,7 @@ Input meshes must be in the template's vertex correspondence, in metres, in the 
 (``rank3dgan.apps.meshio.check_correspondence``).
 
 A model on the real data's quantile scale (a scorer and a quantile calibration; models trained
-or ``rank3dgan calibrate``-d since the editing issue) reads r* as the mesh's position on that
+or ``rank3dgan calibrate``-d with a scorer) reads r* as the mesh's position on that
 scale, ``2 quantile - 1``; ``edit --to R`` searches G's r for the mesh at quantile (R + 1) / 2,
 and ``transfer`` for the target whose score is the reference's (:mod:`rank3dgan.trained.editing`);
 both report the measured positions before and after. Older models and the baselines encode r*

@@ -127,20 +127,16 @@ def load_model(path: str | os.PathLike, device: str = "cpu") -> LoadedModel:
     Raises:
         TrainingError (a ValueError): missing, unreadable or foreign file.
     """
-    from rank3dgan.baselines import is_baseline, load_baseline
-    from rank3dgan.trained import load_checkpoint
-    from rank3dgan.trained.checkpoint import checkpoint_file
+    from rank3dgan.baselines import load_system
+    from rank3dgan.trained.checkpoint import open_checkpoint
 
-    path = checkpoint_file(path)
-    if not path.is_file():
-        model = load_checkpoint(path, device)  # raises the checkpoint layer's message
-    digest = file_sha256(path)
-    key = (str(path.resolve()), digest, str(device))
+    opened = open_checkpoint(path, digest=True)  # one read: the bytes, their hash, the dict
+    key = (str(opened.path.resolve()), opened.sha256, str(device))
     if key not in _CACHE:  # rebuilding W and L costs ~0.5 s; reuse it for the same file bytes
-        model = load_baseline(path, device) if is_baseline(path) else load_checkpoint(path, device)
+        model = load_system(opened, device)
         _CACHE.clear()
         _CACHE[key] = model
-    return LoadedModel(model=_CACHE[key], path=path, sha256=digest)
+    return LoadedModel(model=_CACHE[key], path=opened.path, sha256=opened.sha256)
 
 
 _CACHE: dict[tuple[str, str, str], Any] = {}

@@ -4,7 +4,7 @@ and the checks that an input mesh is in the template's vertex correspondence, un
 Exported vertices load back identical: ``trimesh.load(path, process=False)`` returns the same
 float32 coordinates (PLY and GLB store float32; OBJ is written with 17 decimals, exact for every
 coordinate above 1e-9 m). Meshes are written in the template frame, in metres, Z up, as the data
-layer stores them (DESIGN.md §3); GLB is not rotated to glTF's Y up, so it loads back unchanged.
+layer stores them; GLB is not rotated to glTF's Y up, so it loads back unchanged.
 """
 
 from __future__ import annotations

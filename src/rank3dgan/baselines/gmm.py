@@ -34,7 +34,7 @@ class GMMConfig:
     """Settings of the Gaussian-mixture baseline."""
 
     mixture_components: int = 10
-    """Components of the mixture (the distribution issue's trial: 10, full covariance)."""
+    """Components of the mixture (10, full covariance, in the diversity trial)."""
     variance: float = 0.999999
     """Explained variance that sets k, the PCA coefficients the mixture models."""
     max_components: int = 64

@@ -1,4 +1,4 @@
-"""Per-chart normalisation of multi-chart tensors and its inverse (DESIGN.md §2, §4).
+"""Per-chart normalisation of multi-chart tensors and its inverse (docs/training.md).
 
 Reference scheme: subtract each channel's spatial mean, divide the chart by the std of its
 3 n^2 values. The free functions are the core: they take numpy arrays or torch tensors, with
@@ -79,7 +79,7 @@ def denormalize_charts(charts: Any, mean: Any, std: Any) -> Any:
 
 @dataclass
 class ChartNormalizer:
-    """Chart normalisation and its inverse (DESIGN.md §4).
+    """Chart normalisation and its inverse (docs/training.md).
 
     "dataset": x = (c - mean_kc) / std_k with training-set statistics; the inverse is exact,
     so generated charts come back metric. "residual": x = (c - mean chart) / std_k, the mean

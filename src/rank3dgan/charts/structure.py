@@ -2,7 +2,7 @@
 
 A structure is a list of landmark vertex ids P and K charts, each a tuple of indices into P:
 ``(a, b, c)`` for a sphere chart (c, the middle, is the pi-cone) or ``(a, b, c, d)`` boundary
-landmarks in boundary order for a disk chart. Cones land on fixed pixels (DESIGN.md §2):
+landmarks in boundary order for a disk chart. Cones land on fixed pixels (docs/charts.md):
 
 * sphere: a at (n/2, n/2), b at (0, 0), c at (n/2, 0) and (0, n/2);
 * disk: corners (-1, 1), (1, 1), (1, -1), (-1, -1) at (0, n/2), (0, 0), (n/2, 0), (n/2, n/2).

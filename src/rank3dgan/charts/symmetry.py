@@ -1,4 +1,4 @@
-"""Symmetry groups of multi-chart tensors on the n x n torus grid (DESIGN.md §2).
+"""Symmetry groups of multi-chart tensors on the n x n torus grid (docs/charts.md).
 
 A chart samples a function on the flat torus C / 4Z[i] that is invariant under the cover's group:
 

@@ -7,20 +7,20 @@ import json
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from rank3dgan.baselines import is_baseline
+    from rank3dgan.baselines import FORMAT
     from rank3dgan.evaluation import evaluate
+    from rank3dgan.trained.checkpoint import open_checkpoint
 
-    if is_baseline(args.checkpoint):  # mesh-level measures: no charts, FCN or encoder
+    opened = open_checkpoint(args.checkpoint)  # one read; its format picks the evaluation
+    if opened.format == FORMAT:  # a baseline: mesh-level measures, no charts, FCN or encoder
         from rank3dgan.evaluation.systems import evaluate_baseline, summary_lines
 
-        report = evaluate_baseline(
-            args.checkpoint, args.data, args.out, args.device, n_samples=args.samples
-        )
+        report = evaluate_baseline(opened, args.data, args.out, args.device, n_samples=args.samples)
         print(json.dumps(report) if args.json else "\n".join(summary_lines(report)))
         return 0
 
     report = evaluate(
-        args.checkpoint,
+        opened,
         args.data,
         fcn=args.fcn,
         out_dir=args.out,

@@ -1,4 +1,4 @@
-"""Data layer: mesh sources, pairwise comparisons and the dataset directory (DESIGN.md §3)."""
+"""Data layer: mesh sources, pairwise comparisons and the dataset directory (docs/training.md)."""
 
 from rank3dgan.data.dataset import Dataset, load_dataset
 from rank3dgan.data.errors import DatasetError, DatasetWarning, SourceError

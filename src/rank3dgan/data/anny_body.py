@@ -1,6 +1,6 @@
 """anny bodies: the closed genus-0 template meshes, part labels, phenotype sampling, arm poses.
 
-Facts used here were measured in notes/anny.md: vertices 0..13347 of topology ``anny`` form a closed
+Facts used here were measured on anny 0.6.2: vertices 0..13347 of topology ``anny`` form a closed
 genus-0 body; its mouth and eye sockets are inward pockets that every chart crushes, so their faces
 are dropped and the three loops closed with centroid fans (12,411 V). The lite topology
 ``notoes_collapse10pc`` (1,229 V) has the same pockets but anny's face segmentation fails on it,

@@ -20,10 +20,10 @@ PATCH_RADIUS = 0.10  # metres of edge-path distance from the nose tip
 EXPRESSIONS = ("anger", "disgust", "fear", "happy", "sad", "surprise")
 IDENTITY = ("gender", "age", "fat")
 PART_NAMES = ("skin", "nose", "mouth", "eyes")
-# Geodesic radii (m) of the face regions around their centres (notes/anny.md §3).
+# Geodesic radii (m) of the face regions around their centres (measured).
 REGION_RADII = {"nose": 0.03, "mouth": 0.035, "eyes": 0.025}
 
-# Face-unit recipes of the six BFM-2017 expressions, at full intensity (notes/anny.md §3).
+# Face-unit recipes of the six BFM-2017 expressions, at full intensity.
 _SIDES = ("Left", "Right")
 RECIPES: dict[str, dict[str, float]] = {
     "happy": {"mouthSmile*": 1.0, "cheekSquint*": 0.6, "eyeSquint*": 0.3},
@@ -126,7 +126,7 @@ def face_patch() -> tuple[Submesh, int]:
     dist = geodesic_distance(
         verts, head_sub.faces, np.array([head_sub.to_output(np.array([nose_src]))[0]])
     )
-    # Keep the head faces that touch the ball of the radius (a disk; notes/anny.md §3).
+    # Keep the head faces that touch the ball of the radius (a disk).
     near = np.zeros(faces.max() + 1, dtype=bool)
     near[head_sub.source_ids] = dist[: len(head_sub.source_ids)] < PATCH_RADIUS
     keep = head & near[faces].any(axis=1)

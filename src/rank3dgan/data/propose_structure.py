@@ -3,7 +3,7 @@
 Sphere (closed genus 0): landmarks by farthest-point sampling along mesh edges, starting from
 the vertex farthest from the centroid, so the first ones sit at the extremities. Candidate
 triplets are chains a - c - b of landmarks whose geodesic Voronoi regions touch (c, the middle,
-is the pi-cone, DESIGN.md §2); they are chosen greedily to raise the worst chart density, since
+is the pi-cone, docs/charts.md); they are chosen greedily to raise the worst chart density, since
 a vertex that no chart spreads out is lost below the grid. Where no candidate reaches a region
 (a thin protrusion such as a finger), its least spread vertex farthest from every landmark
 becomes a new landmark and the search goes on. A disk gets one quadruplet of boundary vertices

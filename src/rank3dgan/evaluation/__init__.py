@@ -1,4 +1,4 @@
-"""Evaluation (DESIGN.md §6): the chart FCN, FID/KID, ranking, control, distribution metrics.
+"""Evaluation (docs/evaluation.md): the chart FCN, FID/KID, ranking, control, distribution metrics.
 
 Every metric is a small registered function returning a dict (:mod:`.registry`); `evaluate`
 runs them all on one checkpoint.

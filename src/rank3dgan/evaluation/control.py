@@ -1,4 +1,4 @@
-"""Attribute control of r (DESIGN.md §6, §7): for M latents z, sweep r over K values in
+"""Attribute control of r (docs/evaluation.md): for M latents z, sweep r over K values in
 [-1, 1], measure the attribute on each generated mesh with an estimator independent of the
 critic, and summarise how well the measurement follows r.
 

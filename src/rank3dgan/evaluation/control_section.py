@@ -1,4 +1,4 @@
-"""The slider-control section of ``evaluate`` (DESIGN.md §6, §7): sweeps of each attribute's r
+"""The slider-control section of ``evaluate`` (docs/evaluation.md): sweeps of each attribute's r
 at fixed latents, measured independently of the critic (geometry, and the ridge estimator where
 it is trusted) as effect and leakage against real training meshes, with the Spearman rows as
 secondary; and the reference measures that yardstick rests on.

@@ -1,4 +1,4 @@
-"""Distribution metrics between generated and real meshes in correspondence (DESIGN.md §6).
+"""Distribution metrics between generated and real meshes in correspondence (docs/evaluation.md).
 
 The mesh distance is the mean per-vertex Euclidean distance, in millimetres (meshes share the
 template, so no matching is needed). MMD and COV follow Achlioptas et al. 2018; 1-NNA follows

@@ -1,4 +1,4 @@
-"""The editing section of ``evaluate`` (editing issue): how well ``edit`` and ``transfer``
+"""The editing section of ``evaluate``: how well ``edit`` and ``transfer``
 carry an attribute, judged on measures independent of the model.
 
 On held-out real meshes with known attribute values:

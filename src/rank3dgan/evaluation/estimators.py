@@ -1,4 +1,4 @@
-"""Attribute estimators independent of the critic (DESIGN.md §6).
+"""Attribute estimators independent of the critic (docs/evaluation.md).
 
 * :class:`RidgeEstimator`: ridge regression from template-aligned vertices (flattened) to
   known attributes, the penalty picked per attribute by exact leave-one-out error (the SVD

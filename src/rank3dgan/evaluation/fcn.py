@@ -1,4 +1,4 @@
-"""The chart FCN behind mean-FID (paper §5, DESIGN.md §6): a fully convolutional network with
+"""The chart FCN behind mean-FID (paper §5, docs/evaluation.md): a fully convolutional network with
 circular padding that segments a chart into the template's part labels, trained by the
 project (never downloaded). Its penultimate features, averaged over the chart's pixels, are the
 per-chart features that mean-FID and KID compare.

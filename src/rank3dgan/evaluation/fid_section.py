@@ -1,4 +1,4 @@
-"""The mean-FID / KID section of ``evaluate`` (DESIGN.md §6): the chart FCN it runs on (given,
+"""The mean-FID / KID section of ``evaluate`` (docs/evaluation.md): the chart FCN it runs on (given,
 or trained now) and the distances of generated and held-out charts in that FCN's features."""
 
 from __future__ import annotations

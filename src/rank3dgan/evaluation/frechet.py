@@ -1,5 +1,5 @@
 """Feature-distribution distances: Fréchet distance (FID), kernel distance (KID), and their
-per-chart means (the paper's mean-FID, DESIGN.md §6).
+per-chart means (the paper's mean-FID, docs/evaluation.md).
 
 Features are plain arrays ``(N, D)``; per-chart features are ``(N, K, D)``.
 """

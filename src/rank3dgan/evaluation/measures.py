@@ -1,5 +1,5 @@
-"""Independent measures of meshes and the slider effect and leakage built on them (control
-issue; DESIGN.md §7).
+"""Independent measures of meshes and the slider effect and leakage built on them (targets:
+docs/targets.md).
 
 An *effect* is the change of an attribute's measure from r = -1 to r = +1, averaged over
 latents, in standard deviations of real meshes. *Leakage* into another measure j is
@@ -89,7 +89,8 @@ def _arm_path(v: np.ndarray, lm: dict[str, int], side: str) -> np.ndarray:
     straight shoulder-wrist distance when the structure has no elbow.
 
     A rigid rotation of the arm about the shoulder keeps the path; a linear blend of two poses
-    shortens it (the elbow and wrist move along chords), which is what the arms issue measures.
+    shortens it (the elbow and wrist move along chords), which the arm-length slope
+    measures.
     """
     stops = [f"shoulder.{side}", f"elbow.{side}", f"wrist.{side}"]
     stops = [s for s in stops if s in lm]

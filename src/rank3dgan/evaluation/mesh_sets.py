@@ -4,7 +4,7 @@ pipeline, and the dataset checks they rest on (same template, which axis is up).
 
 "Pipeline" means what a generated mesh goes through after G: real charts W @ verts are
 normalised, denormalised and lifted by the cone-smoothed L, so real and generated meshes are
-measured after the same smoothing (DESIGN.md §6 caution).
+measured after the same smoothing (a linear estimator extrapolates off the data).
 """
 
 from __future__ import annotations

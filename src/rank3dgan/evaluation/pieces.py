@@ -1,4 +1,4 @@
-"""How much of a voxel shape is one piece (the distribution issue's fairness check of the voxel
+"""How much of a voxel shape is one piece (a fairness check of the voxel
 baseline): the share of the occupied cells that the largest face-connected part holds.
 
 A voxel GAN that makes scattered fragments is no fair comparison; a reader can see from

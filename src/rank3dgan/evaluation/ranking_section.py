@@ -1,5 +1,5 @@
-"""The ranking section of ``evaluate`` (DESIGN.md §6): the model's rank scores on the dataset's
-held-out labelled pairs, per attribute and binned by attribute gap."""
+"""The ranking section of ``evaluate`` (docs/evaluation.md): the model's rank scores on the
+dataset's held-out labelled pairs, per attribute and binned by attribute gap."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Realism and diversity of any system's random samples against held-out real meshes, next to
-the real-vs-real ceiling (the distribution issue; DESIGN.md §6, §7).
+the real-vs-real ceiling (docs/evaluation.md, docs/targets.md).
 
     report = distribution_report(model, dataset)          # Rank3DGAN or any baseline
     report["generated"]["cov"], report["real"]["one_nna"]

@@ -1,4 +1,4 @@
-"""The DESIGN.md §7 targets and the report's rows that set each measured value beside its
+"""The targets of docs/targets.md and the report's rows that set each measured value beside its
 target (``targets`` for the slider, distribution and ranking numbers; ``secondary`` for the old
 Spearman-based control rows)."""
 
@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from typing import Any
 
-TARGETS = {  # DESIGN.md §7 (CPU presets)
+TARGETS = {  # docs/targets.md (CPU presets)
     "effect_sd": 1.0,
     "leakage_body": 0.1,
     "leakage_face": 0.2,
@@ -15,7 +15,7 @@ TARGETS = {  # DESIGN.md §7 (CPU presets)
     "one_nna": 0.65,
     "ranking_accuracy": 0.97,
     "reconstruction_mm_body": 15.0,
-    # editing issue
+    # editing and transfer
     "editing_spearman": 0.95,
     "transfer_low": 0.9,
     "transfer_high": 1.1,
@@ -34,7 +34,7 @@ def _row(value: float | None, target: float, higher: bool) -> dict:
 
 
 def target_rows(report: dict, closed: bool) -> dict:
-    """DESIGN.md §7 targets next to the measured values (met: True/False/None).
+    """The docs/targets.md targets next to the measured values (met: True/False/None).
 
     The slider rows come first: effect_sd on an independent (or trusted) measure, the sweep's
     ends inside the real 2nd-98th percentiles, leakage into height (bodies) or face height,

@@ -1,4 +1,4 @@
-"""Cut paths and seam sides for sphere flattening (DESIGN.md §2).
+"""Cut paths and seam sides for sphere flattening (docs/charts.md).
 
 The cut runs a -> c -> b through the three cones (c, the pi-cone, in the middle). The second
 path avoids the first path's vertices so the cut is a simple path. The flattening never builds

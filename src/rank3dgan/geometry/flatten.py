@@ -1,4 +1,4 @@
-"""Orbifold Tutte embeddings: sphere type I (4,4,2) and the free-square disk (DESIGN.md §2).
+"""Orbifold Tutte embeddings: sphere type I (4,4,2) and the free-square disk (docs/charts.md).
 
 Sphere: minimise the cotangent Dirichlet energy of the mesh cut along a -> c -> b with
 ``z_a = -1-i``, ``z_b = 1+i`` and seam copies related by rotations

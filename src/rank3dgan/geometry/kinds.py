@@ -1,4 +1,4 @@
-"""The two chart kinds (DESIGN.md §2): which orbifold a flattening embeds the mesh on.
+"""The two chart kinds (docs/charts.md): which orbifold a flattening embeds the mesh on.
 
 * ``"sphere"``: orbifold Tutte embedding of type I, cone orders (4, 4, 2), one landmark triplet;
 * ``"disk"``: the free square, 4 boundary landmarks in boundary order.

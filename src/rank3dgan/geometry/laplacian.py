@@ -1,4 +1,4 @@
-"""Cotangent weights and Laplacian (DESIGN.md §2).
+"""Cotangent weights and Laplacian (docs/charts.md).
 
 The flattening energy is ``E = sum_edges w_ij |z_i - z_j|^2`` with ``w_ij = (cot a + cot b) / 2``.
 Weights below ``min_weight`` are clamped (the reference clamps at 1e-2): raw weights flip

@@ -1,4 +1,4 @@
-"""Mesh loading and validation (DESIGN.md §2).
+"""Mesh loading and validation (docs/charts.md).
 
 Every check raises :class:`MeshError` with a message that says what is wrong, where, and how to
 fix it. The checks are vectorised over faces and edges.

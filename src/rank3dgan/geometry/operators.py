@@ -4,7 +4,7 @@ Layout: a multi-chart tensor is ``(K, 3, n, n)``; operators act on its channel-l
 ``(K * n * n, 3)`` where row ``k * n^2 + i * n + j`` is pixel ``(i, j)`` of chart ``k``.
 
 * ``W`` (K n^2, V): 3 barycentric weights a row, from the template's flattenings, so the charts
-  of any mesh in correspondence are ``W @ verts`` (DESIGN.md §2, "Sampling operator").
+  of any mesh in correspondence are ``W @ verts`` (docs/charts.md).
 * ``L`` (V, K n^2): bilinear lift at each vertex's flat position in every chart, blended over
   charts with tau = (flat 1-ring area) / (3-D 1-ring area), normalised over charts; for
   generated charts each cone vertex is replaced by its 1-ring mean (tau is singular there).

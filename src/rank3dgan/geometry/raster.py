@@ -1,4 +1,4 @@
-"""Rasterise a flattening's 4 cover copies onto the n x n torus grid (DESIGN.md §2).
+"""Rasterise a flattening's 4 cover copies onto the n x n torus grid (docs/charts.md).
 
 Pixel ``(i, j)`` samples the flat point ``(x_j, y_i)`` with ``x_j = -3 + 4 j / n`` (the row
 index is y). The copies tile the torus C / 4Z[i], so every pixel is covered; pixel indices wrap

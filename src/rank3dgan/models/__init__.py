@@ -2,7 +2,6 @@
 
 from rank3dgan.models.build import Models, build_models
 from rank3dgan.models.config import (
-    MODEL_PRESETS,
     CriticConfig,
     GeneratorConfig,
     ModelConfig,
@@ -29,7 +28,6 @@ from rank3dgan.models.layers import (
 from rank3dgan.models.projection import SymmetryProjection
 
 __all__ = [
-    "MODEL_PRESETS",
     "Critic",
     "CriticBody",
     "CriticConfig",

@@ -1,4 +1,4 @@
-"""A non-linear decoder of the basis coefficients, trained first on the real meshes (arms issue).
+"""A non-linear decoder of the basis coefficients, trained first on the real meshes.
 
 A linear basis spans the data, but a generator that moves straight through it bends a raised
 arm: a rotation is not linear in vertex positions, so the blend between two real poses shortens

@@ -1,5 +1,5 @@
 """A linear shape basis of the training meshes (PCA) and the generator that emits its
-coefficients (control issue: ``generator_output=basis:K``).
+coefficients (``generator_output=basis:K``).
 
 The paper's human meshes are samples of a 10-component PCA body model, and anny bodies are
 reconstructed to 0.006 mm by 32 components: the data are low-dimensional. A generator that

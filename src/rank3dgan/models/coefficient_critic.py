@@ -1,4 +1,4 @@
-"""A second, cheap critic on the basis generator's coefficients (distribution issue).
+"""A second, cheap critic on the basis generator's coefficients.
 
 The chart critic (:class:`rank3dgan.models.critic.Critic`) is the paper's and gives clean
 control, but it costs about a second a step on one CPU thread and, alone, drops modes (COV 0.35,

@@ -1,4 +1,4 @@
-"""Critic D and encoder E (DESIGN.md §4; reference-code.md §1, §2.1).
+"""Critic D and encoder E (docs/architecture.md; as in the paper's reference code).
 
 Body: 1x1 conv 3K -> w0 -> blocks [conv, conv, avgpool 2x2] -> [3x3 conv at 4x4] x top_convs ->
 4x4 valid conv -> feature (B, w_last). LeakyReLU 0.2 after every conv, no normalisation.

@@ -1,4 +1,4 @@
-"""Generator G(z, r) of Rank3DGAN (DESIGN.md §4; reference-code.md §2.1).
+"""Generator G(z, r) of Rank3DGAN (docs/architecture.md; as in the paper's reference code).
 
 Linear(latent + A -> 4*4*w0) -> w0 x 4 x 4 -> [3x3 conv] x base_convs -> blocks
 [up x2, conv, conv] -> 1x1 conv to 3K -> projection -> landmark consistency -> zero-mean (optional).

@@ -1,4 +1,4 @@
-"""Landmark consistency layer (multi-chart GAN appendix; DESIGN.md §4; reference-code.md §2.1).
+"""Landmark consistency layer (multi-chart GAN appendix; docs/architecture.md).
 
 A landmark appears on several charts. After generation its copies disagree; the layer finds each
 chart's scale s_k and translation t_k (3-vector) by batched least squares on the coincidence
@@ -29,7 +29,7 @@ Occurrence = tuple[int, int, int]
 def triplet_landmark_pixels(
     triplets: Sequence[Sequence[Hashable]], chart_size: int
 ) -> dict[Hashable, list[Occurrence]]:
-    """Where each landmark of sphere-type charts sits on the grid (DESIGN.md §2).
+    """Where each landmark of sphere-type charts sits on the grid (docs/charts.md).
 
     Triplet (a, b, c) puts a at pixel (n/2, n/2), b at (0, 0) and c (the pi-cone) at both
     (n/2, 0) and (0, n/2), which the C4 symmetry identifies.

@@ -1,4 +1,4 @@
-"""Periodic building blocks for networks on torus charts (DESIGN.md §4).
+"""Periodic building blocks for networks on torus charts (docs/architecture.md).
 
 Every chart is a function on the flat torus, so every spatial operation wraps around: 3x3
 convolutions pad circularly, upsampling interpolates across the seam, and the only non-periodic

@@ -1,10 +1,10 @@
-"""Rank3DGAN losses as pure functions (paper §3; DESIGN.md §5).
+"""Rank3DGAN losses as pure functions (paper §3; docs/architecture.md).
 
 L_D = mean D(G(z, r)) - mean D(x) + lambda GP + L_rank(real pairs)
 L_G = -mean D(G(z, r)) + nu L_rank(G pairs, 1[r1 > r2])
 
 Beside WGAN-GP, the non-saturating logistic loss with an R1 penalty (Mescheder et al. 2018) is
-here for the distribution issue's ablation (``TrainConfig.adversarial_loss``).
+here for an ablation (``TrainConfig.adversarial_loss``).
 
 The rank loss is the logistic loss on score differences; with several attributes it is summed
 over attributes (paper eq. m-rank), each attribute averaged over the pairs compared on it.

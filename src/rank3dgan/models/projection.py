@@ -1,4 +1,4 @@
-"""Projection of generated charts onto the chart symmetry group (paper appendix, DESIGN.md §4).
+"""Projection of generated charts onto their symmetry group (paper appendix; docs/charts.md).
 
 A chart samples a function on the 4-cover of the surface, so it must be invariant under the
 cover's deck group: C4 for sphere charts, the reflections k -> (-k) mod n for disk charts (see

@@ -3,8 +3,8 @@ trained on, per attribute a monotone piecewise-linear map through knots (fitted 
 by :func:`rank3dgan.training.calibration.fit_calibration` or, on the real data's quantile
 scale, :func:`rank3dgan.training.calibration.fit_quantile_calibration`).
 
-Round two's calibrations are the two-knot case (``low`` at r = -1, ``high`` at r = +1) and
-load as such.
+Older, linear calibrations are the two-knot case (``low`` at r = -1, ``high`` at r = +1)
+and load as such.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The training configuration (a frozen dataclass) and its checkpoint form (DESIGN.md §4, §5).
+"""The training configuration (a frozen dataclass) and its checkpoint form (docs/training.md).
 
 It sits in :mod:`rank3dgan.trained`, below the training loop, because a checkpoint stores it and
 rebuilds the model from it: generation, evaluation and the viewer read it without importing the
@@ -29,7 +29,7 @@ ADVERSARIAL_LOSSES = ("wgan-gp", "non-saturating")
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Everything one training run needs besides the dataset (DESIGN.md §5)."""
+    """Everything one training run needs besides the dataset (docs/training.md)."""
 
     data_source: str = "anny-body"
     """Dataset source the preset is tuned for (`rank3dgan prepare SOURCE`); informational."""
@@ -93,7 +93,7 @@ class TrainConfig:
     training meshes' quantile 0.04 + 0.92 (R + 1) / 2 of the attribute, as a linear ranker
     fitted on the training pairs scores it; encode, edit and transfer then read r* from that
     scorer: :mod:`rank3dgan.trained.editing`) or "score"
-    (round two: a linear map onto where the critic's median rank score spans the real 2nd-98th
+    (a linear map onto where the critic's median rank score spans the real 2nd-98th
     percentiles)."""
     calibration_codes: int = 1024
     """Codes z per value of G's r when the calibration measures G's median score (41 values of

@@ -1,4 +1,4 @@
-"""Encoding, editing and transfer on the real data's quantile scale (editing issue).
+"""Encoding, editing and transfer on the real data's quantile scale.
 
 With a scorer (:mod:`rank3dgan.trained.scorer`) and a quantile calibration, a mesh's r* is
 read from what it is, not from what the inversion of G happens to settle on: r* is the mesh's

@@ -1,12 +1,12 @@
-"""Linear attribute scorers of real meshes, learnt from the same pairwise comparisons as the GAN
-(editing issue), and the real data's quantiles of their scores.
+"""Linear attribute scorers of real meshes, learnt from the same pairwise comparisons as the GAN,
+and the real data's quantiles of their scores.
 
 The critic's rank head is trained to separate the two ends of each pair: it orders the ends
 well but the middle of the range poorly (Spearman 0.89 with the true weight on held-out
 anny-body-lite meshes), and its score saturates, so neither an encoded r* nor the slider's
 calibration can be read from it. A logistic ranker on the training meshes' leading whitened PCA
 coefficients, fitted on the same training pairs (Bradley-Terry: P(i > j) = sigmoid(w . (c_i -
-c_j))), orders the whole range (Spearman 0.99 in the issue's trial) and is linear in the
+c_j))), orders the whole range (Spearman 0.99 on held-out bodies) and is linear in the
 vertices, so it applies to any mesh on the template: a real one, G's, or a baseline's.
 
 Its scores of the training meshes give the data's scale: a mesh's quantile is F(s(x)), F the

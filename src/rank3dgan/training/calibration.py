@@ -1,4 +1,4 @@
-"""Post-hoc slider calibration (control issue): r = -1 ... +1 spans the data's range, no further.
+"""Post-hoc slider calibration: r = -1 ... +1 spans the data's range, no further.
 
 The generator's rank loss rewards an ever larger score gap, so G(z, +-1) can overshoot the
 real meshes' range of the attribute. After training, the model's own rank score of G(z, r) is

@@ -1,5 +1,5 @@
 """Training data: dataset vertices -> charts through W on the training device, normalisation,
-batches of meshes and ranked pairs (DESIGN.md §3-§5). No chart files are ever written.
+batches of meshes and ranked pairs (docs/training.md). No chart files are ever written.
 
 The normaliser itself is :class:`rank3dgan.charts.normalize.ChartNormalizer` (re-exported here).
 """

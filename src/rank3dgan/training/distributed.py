@@ -1,4 +1,4 @@
-"""Data-parallel training under ``torchrun`` (DESIGN.md §5).
+"""Data-parallel training under ``torchrun`` (docs/training.md).
 
 Every process holds the full G, D and E (same seed, same initial weights), draws its own share
 of each batch, and gradients are averaged across processes before every optimizer step, which

@@ -150,7 +150,7 @@ def mesh_volume(verts: Tensor, faces: Tensor) -> Tensor:
 
 
 def sweep_metrics(meshes: Tensor, faces: Tensor, closed: bool, up_axis: int = 2) -> dict:
-    """How meshes change along an r sweep (DESIGN.md §5: track the dynamic range of r).
+    """How meshes change along an r sweep (the dynamic range of r during training).
 
     Args:
         meshes: (Z, S, V, 3): Z latent codes, S values of r from -1 to 1 (first attribute).

@@ -1,7 +1,7 @@
-"""Re-centring a trained basis generator on the real data's mean (distribution issue).
+"""Re-centring a trained basis generator on the real data's mean.
 
 A ranked generator's random samples can share one offset from the real meshes' mean that no
-critic removes: the round-seven body-weight model's mean sample sat 2.2 mm (mean per vertex,
+critic removes: a 600-step body-weight model's mean sample sat 2.2 mm (mean per vertex,
 mostly in depth) from the real mean over 4,096 draws. Per-vertex realism barely sees it, but
 the chart FCN's features do: mean-FID is almost all the distance between feature means, and
 re-centring took the model's figure from 0.0058 to 0.0035 (four draws of 2,000 samples; the

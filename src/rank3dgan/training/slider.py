@@ -1,7 +1,7 @@
 """The slider of a trained model, fitted after the GAN phase or refitted on a checkpoint:
 the attribute scorer of the real data and the calibration of the user's r
 (``calibration_scale``: "quantile", the real data's quantiles as the scorer measures them, or
-"score", round two's linear map onto the critic's rank-score range).
+"score", a linear map onto the critic's rank-score range).
 
 ``rank3dgan calibrate CKPT --data DIR --out NEW.pt`` refits both on a trained checkpoint
 without training anything (:func:`recalibrate`).
@@ -121,7 +121,7 @@ def recalibrate(
     import dataclasses
 
     from rank3dgan.data import load_dataset
-    from rank3dgan.trained.checkpoint import read_checkpoint, save_checkpoint
+    from rank3dgan.trained.checkpoint import open_checkpoint, read_checkpoint, save_checkpoint
     from rank3dgan.trained.config import config_from_dict, config_to_dict
     from rank3dgan.trained.model import load_checkpoint
 
@@ -132,8 +132,9 @@ def recalibrate(
         raise TrainingError(f"scale must be 'quantile' or 'score', got {scale!r}")
     if codes is not None and codes < 1:
         raise TrainingError(f"codes must be >= 1, got {codes}")
-    state = read_checkpoint(checkpoint, "cpu")
-    model = load_checkpoint(checkpoint, calibrated=False)
+    opened = open_checkpoint(checkpoint)  # one read for the state and the model
+    state = read_checkpoint(opened)
+    model = load_checkpoint(opened, calibrated=False)
     dataset = load_dataset(data_dir)
     if dataset.verts.shape[1:] != model.template_verts.shape or not np.array_equal(
         np.asarray(dataset.faces), model.faces

@@ -1,4 +1,4 @@
-"""One training step of each network (paper §3; DESIGN.md §5; the distribution issue).
+"""One training step of each network (paper §3; docs/architecture.md).
 
 The loop (:mod:`rank3dgan.training.loop`) does the bookkeeping (config, checkpoints, logs,
 evaluation); these functions do the arithmetic of one step each and return the step's losses

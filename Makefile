@@ -19,8 +19,8 @@ $(STAMP): pyproject.toml
 demo: setup
 	$(PY) -m rank3dgan.demo
 
-# Prepare anny-body-lite data, train the cpu-body preset from scratch (~40 min on 2 cores) and
-# generate a weight sweep, all under out/demo-train/. STEPS=200 for a quick (rough) try.
+# Remake the shipped body-weight-cpu from scratch: its card's anny-body-lite data, its preset
+# (~12 min on 2 cores) and a weight sweep, all under out/demo-train/. STEPS=200 for a quick try.
 demo-train: setup
 	$(PY) -m rank3dgan.demo --train $(if $(STEPS),--steps $(STEPS))
 

@@ -49,14 +49,14 @@ CARD_MINUTES = {  # models/README.md, "time" rows (one shared CPU thread), round
 
 def load_system(path: str):  # noqa: ANN201
     """(model, kind, training minutes or None) of a Rank3DGAN or baseline checkpoint."""
-    from rank3dgan.baselines import is_baseline, load_baseline
-    from rank3dgan.trained import load_checkpoint
+    from rank3dgan.baselines import BaselineModel
+    from rank3dgan.baselines import load_system as load_either
 
-    if is_baseline(path):
-        model = load_baseline(path)
+    model = load_either(path)  # one read of the file, either format
+    if isinstance(model, BaselineModel):
         seconds = model.record.get("train_seconds", model.record.get("fit_seconds"))
         return model, model.kind, None if seconds is None else seconds / 60
-    return load_checkpoint(path), "rank3dgan", CARD_MINUTES.get(Path(path).name)
+    return model, "rank3dgan", CARD_MINUTES.get(Path(path).name)
 
 
 def card_mean_fid(path: str) -> float | None:

@@ -25,10 +25,9 @@ RESULTS = Path(__file__).parent / "results"
 
 def load_system(path: str):  # noqa: ANN201
     """A Rank3DGAN checkpoint (calibrated) or a baseline checkpoint."""
-    from rank3dgan.baselines import is_baseline, load_baseline
-    from rank3dgan.trained import load_checkpoint
+    from rank3dgan.baselines import load_system as load_either
 
-    return load_baseline(path) if is_baseline(path) else load_checkpoint(path)
+    return load_either(path)
 
 
 def template_control(model, dataset, sweeps: int = 16, steps: int = 7, seed: int = 0) -> dict:

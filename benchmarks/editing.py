@@ -48,15 +48,14 @@ def main() -> None:
         rows = [json.loads(x) for x in FILE.read_text().splitlines() if x.strip()]
         print(table(rows))
         return
-    from rank3dgan.baselines import is_baseline, load_baseline
+    from rank3dgan.baselines import load_system
     from rank3dgan.data import load_dataset
     from rank3dgan.evaluation.editing_section import editing_report
-    from rank3dgan.trained import load_checkpoint
 
     dataset = load_dataset(args.data)
     for item in args.system:
         name, _, path = item.partition("=")
-        model = load_baseline(path) if is_baseline(path) else load_checkpoint(path)
+        model = load_system(path)
         t = time.perf_counter()
         report = editing_report(model, dataset)
         row = {"label": args.label, "system": name, "checkpoint": path, "data": args.data,

@@ -65,12 +65,11 @@ def main() -> None:
     parser.add_argument("--out", help="also write the JSON here")
     args = parser.parse_args()
 
-    from rank3dgan.baselines import is_baseline, load_baseline
+    from rank3dgan.baselines import load_system
     from rank3dgan.charts.multichart import template_operators
     from rank3dgan.data import load_dataset
     from rank3dgan.evaluation.fcn import load_fcn
     from rank3dgan.evaluation.frechet import mean_fid
-    from rank3dgan.trained import load_checkpoint
 
     t0 = time.perf_counter()
     dataset = load_dataset(args.data)
@@ -98,7 +97,7 @@ def main() -> None:
     }
     for item in args.system:
         name, _, path = item.partition("=")
-        model = load_baseline(path) if is_baseline(path) else load_checkpoint(path)
+        model = load_system(path)
         values = [
             mean_fid(chart_features(fcn, ops, system_meshes(model, args.samples, s)), f_held)[
                 "mean_fid"

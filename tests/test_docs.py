@@ -58,15 +58,7 @@ OUTPUT_PATTERNS = (
     re.compile(r"fcn[\w-]*\.pt"),  # chart FCNs `rank3dgan train-fcn --out` writes
 )
 
-WORDING_ALLOWED = {
-    # Owned by another engineer, who rewords them; empty this as they are cleaned.
-    "src/rank3dgan/training/loop.py": "module docstring cites DESIGN.md",
-    "src/rank3dgan/evaluation/evaluate.py": "docstring cites DESIGN.md, a comment issue #20",
-    "src/rank3dgan/evaluation/report.py": "the report's targets heading cites DESIGN.md",
-    "src/rank3dgan/models/config.py": "a field docstring cites DESIGN.md",
-    # A --help string, not a docstring: changed with the command-line module.
-    "src/rank3dgan/cli/evaluation.py": "evaluate's description cites DESIGN.md",
-}
+WORDING_ALLOWED: dict[str, str] = {}
 """Source files still allowed tracker wording or citations of files not in the repository,
 with what is left in each. A listed file that is clean fails the stale-entry test."""
 

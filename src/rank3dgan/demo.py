@@ -8,8 +8,11 @@ face's age x gender plane: OBJ meshes, ``grid.png`` and
 the built-in anny bodies instead: each template's multi-chart tensor, a picture of the charts
 and the mesh -> charts -> mesh round-trip report (errors in mm).
 
-``make demo-train`` (``python -m rank3dgan.demo --train``) prepares anny-body-lite data, trains
-the ``cpu-body`` preset from scratch (about 40 min on 2 cores) and generates from it.
+``make demo-train`` (``python -m rank3dgan.demo --train``) remakes ``body-weight-cpu`` from
+scratch: it prepares the card's data (3000 anny-body-lite meshes, 3000 weight comparisons,
+seed 0), trains the ``body-weight-cpu`` preset (600 GAN steps, then the encoder) and generates a
+weight sweep, all under ``out/demo-train/``: about 12 min on 2 cores (about 0.5 min preparing,
+4 training the GAN, 6.5 the encoder, measured with another process on the other core).
 """
 
 from __future__ import annotations
@@ -20,6 +23,8 @@ import sys
 from pathlib import Path
 
 OUT = Path("out/demo")
+PRESET = "body-weight-cpu"
+"""What ``make demo-train`` trains: the preset of the shipped body model."""
 MODELS = Path(__file__).resolve().parents[2] / "models"
 SHIPPED = (
     ("body-weight-cpu.pt", ("weight",), "body-weight"),
@@ -103,10 +108,10 @@ def run_train_demo(
     out: Path = Path("out/demo-train"),
     steps: int | None = None,
     meshes: int = 3000,
-    pairs: int = 2000,
+    pairs: int = 3000,
     overrides: dict | None = None,
 ) -> Path:
-    """Prepare anny-body-lite data, train the cpu-body preset from scratch, generate from it.
+    """Prepare the body-weight-cpu card's data, train its preset from scratch, generate from it.
 
     Reuses ``OUT/data`` when it exists and resumes ``OUT/run`` when it holds a checkpoint;
     ``overrides`` are ``--set`` config fields (tests shrink the run with them).
@@ -128,9 +133,9 @@ def run_train_demo(
             "anny-body-lite", data, n_meshes=meshes, n_pairs=pairs, attributes=("weight",), seed=0
         )
     resume = (run / "checkpoint-last.pt").is_file()
-    print(f"demo-train: training cpu-body in {run}{' (resuming)' if resume else ''}")
+    print(f"demo-train: training {PRESET} in {run}{' (resuming)' if resume else ''}")
     checkpoint = train(
-        "cpu-body", data, run, steps=steps, resume=resume, overrides=overrides, progress=True
+        PRESET, data, run, steps=steps, resume=resume, overrides=overrides, progress=True
     )
     result = generate(
         checkpoint, out / "weight", attributes=("weight",), steps=7, count=3, overwrite=True
@@ -141,7 +146,7 @@ def run_train_demo(
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m rank3dgan.demo", description=__doc__)
-    parser.add_argument("--train", action="store_true", help="prepare, train cpu-body, generate")
+    parser.add_argument("--train", action="store_true", help=f"prepare, train {PRESET}, generate")
     parser.add_argument("--steps", type=int, help="with --train: GAN steps (preset's default)")
     args = parser.parse_args(argv)
     if args.train:

@@ -1,5 +1,5 @@
 """``make demo`` generates from the shipped models that exist; ``make demo-train`` prepares,
-trains cpu-body and generates (here shrunk to a few steps)."""
+trains the body-weight-cpu preset and generates (here shrunk to a few steps)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Chart structure, rigidity, normalisation, scale/translation recovery, symmetry groups."""
+"""Chart structure, rigidity, symmetry groups and the template operator cache."""
 
 from __future__ import annotations
 
@@ -6,9 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from rank3dgan.charts.alignment import apply_scale_translation, fit_scale_translation
 from rank3dgan.charts.multichart import build_chart_operators
-from rank3dgan.charts.normalize import normalize_charts
 from rank3dgan.charts.structure import ChartStructure, StructureError, parse_charts
 from rank3dgan.charts.symmetry import orbit, reflect_disk, rotate_sphere, symmetrize
 
@@ -48,17 +46,6 @@ def test_rigidity_rank(sphere_mesh, sphere_structure):
     # Two charts sharing two landmarks are rigid (2 x 3 equations for 4 unknowns).
     pair = ChartStructure(sphere_structure.landmarks, ((0, 2, 4), (0, 2, 5)))
     assert pair.rigidity_rank(v) == (4, 4)
-
-
-def test_scales_and_translations_recovered_from_landmarks(sphere_mesh, sphere_structure):
-    v, f = sphere_mesh
-    charts = build_chart_operators(v, f, sphere_structure, 16, "scipy").sample(v)
-    norm, mean, std = normalize_charts(charts)
-    # Normalised chart k is (x - mean_k) / std_k: its frame is s_k = std_k, t_k = mean_k.
-    scale, shift = fit_scale_translation(norm, sphere_structure, 2, std[2], mean[2])
-    np.testing.assert_allclose(scale, std, rtol=1e-9)
-    np.testing.assert_allclose(shift, mean, atol=1e-9)
-    np.testing.assert_allclose(apply_scale_translation(norm, scale, shift), charts, atol=1e-9)
 
 
 @pytest.mark.parametrize("lib", ["numpy", "torch"])

@@ -115,3 +115,12 @@ def test_unwritable_output_folder(sphere_file, tmp_path):
     result = run("charts", path, "--landmarks", *landmarks, "--triplets", *TRIPLETS,
                  "--size", 8, "--out", out)  # fmt: skip
     assert result.returncode == 2 and "does not exist" in result.stderr
+
+
+def test_help_lists_no_hidden_alias():
+    from rank3dgan.cli import build_parser
+
+    text = build_parser().format_help()
+    assert "SUPPRESS" not in text
+    assert "charts-roundtrip" not in text
+    assert "charts" in text

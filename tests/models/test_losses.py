@@ -6,7 +6,7 @@ from dataclasses import replace
 import pytest
 import torch
 
-from rank3dgan.models import MODEL_PRESETS, Critic
+from rank3dgan.models import Critic, CriticConfig
 from rank3dgan.models.losses import (
     generator_ranking_loss,
     gradient_penalty,
@@ -18,6 +18,11 @@ from rank3dgan.models.losses import (
     wgan_critic_loss,
     wgan_generator_loss,
 )
+
+TINY_CRITIC = CriticConfig(
+    num_charts=3, chart_size=8, num_attributes=2, widths=(8, 16), convs_per_block=1
+)
+"""A critic of 3 charts at 8^2 and two attributes: a few thousand parameters."""
 
 
 def test_wgan_losses_by_hand():
@@ -143,7 +148,7 @@ def slow_gradient_penalty(critic, real, fake, log_real, log_fake, alpha):
 
 def test_gradient_penalty_matches_per_sample_loop_with_two_inputs():
     torch.manual_seed(0)
-    cfg = MODEL_PRESETS["tiny"].critic
+    cfg = TINY_CRITIC
     critic = Critic(replace(cfg, global_scale=True)).double()
     real, fake = torch.randn(2, 4, 3, 3, 8, 8, dtype=torch.float64).unbind(0)
     log_real, log_fake = torch.randn(2, 4, 3, dtype=torch.float64).unbind(0)
@@ -157,7 +162,7 @@ def test_gradient_penalty_matches_per_sample_loop_with_two_inputs():
 
 def test_gradient_penalty_trains_the_shared_body_not_the_rank_head():
     torch.manual_seed(0)
-    critic = Critic(MODEL_PRESETS["tiny"].critic)
+    critic = Critic(TINY_CRITIC)
     real = torch.randn(4, 3, 3, 8, 8)
     fake = torch.randn(4, 3, 3, 8, 8, requires_grad=True)
     gp = gradient_penalty(lambda x: critic(x).score, real, fake)

@@ -7,7 +7,6 @@ import torch
 
 from rank3dgan.charts.symmetry import orbit
 from rank3dgan.models import (
-    MODEL_PRESETS,
     Critic,
     CriticConfig,
     Encoder,
@@ -22,7 +21,10 @@ from rank3dgan.models import (
     triplet_landmark_pixels,
 )
 
-TINY = MODEL_PRESETS["tiny"]
+TINY = model_config(
+    3, 8, 2, (16, 8), (8, 16), latent_dim=8, convs_per_block=1, landmark_start_epoch=0
+)
+"""3 charts at 8^2, two attributes: a few thousand parameters."""
 TRIPLETS = [(0, 1, 2), (1, 2, 3), (2, 3, 0)]
 
 
@@ -171,12 +173,23 @@ def counts(cfg: ModelConfig) -> tuple[int, int]:
         return count_parameters(models.generator), count_parameters(models.critic)
 
 
+PAPER = {
+    # The paper's human model: 16 charts at 64^2.
+    "body64": model_config(16, 64, 1, (1536, 768, 384, 192, 96), (96, 192, 384, 768, 1536)),
+    # The paper's face model: one disk chart at 128^2, no landmark layer.
+    "face128": model_config(
+        1, 128, 1, (1536, 768, 384, 192, 96, 48), (48, 96, 192, 384, 768, 1536),
+        chart_kind="disk", landmark_start_epoch=None,
+    ),
+}  # fmt: skip
+
+
 @pytest.mark.parametrize(
-    ("preset", "generator_millions", "critic_millions"),
-    [("paper-body64", 45.6, 80.1), ("paper-face128", 45.6, 80.2), ("cpu-body", 0.92, 1.44)],
+    ("name", "generator_millions", "critic_millions"),
+    [("body64", 45.6, 80.1), ("face128", 45.6, 80.2)],
 )
-def test_parameter_counts_match_design(preset, generator_millions, critic_millions):
-    g, d = counts(MODEL_PRESETS[preset])
+def test_parameter_counts_match_the_paper(name, generator_millions, critic_millions):
+    g, d = counts(PAPER[name])
     assert g / 1e6 == pytest.approx(generator_millions, rel=0.01)
     assert d / 1e6 == pytest.approx(critic_millions, rel=0.01)
 

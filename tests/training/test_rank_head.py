@@ -2,8 +2,13 @@
 
 import torch
 
-from rank3dgan.models import MODEL_PRESETS, Critic
+from rank3dgan.models import Critic, CriticConfig
 from rank3dgan.models.losses import ranking_accuracy, ranking_loss
+
+TINY_CRITIC = CriticConfig(
+    num_charts=3, chart_size=8, num_attributes=2, widths=(8, 16), convs_per_block=1
+)
+"""A critic of 3 charts at 8^2 and two attributes: a few thousand parameters."""
 
 
 def toy_charts(attribute: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
@@ -17,7 +22,7 @@ def toy_charts(attribute: torch.Tensor, generator: torch.Generator) -> torch.Ten
 def test_rank_head_orders_a_separable_toy_set():
     torch.manual_seed(0)
     g = torch.Generator().manual_seed(0)
-    cfg = MODEL_PRESETS["tiny"].critic
+    cfg = TINY_CRITIC
     critic = Critic(cfg)
     optimiser = torch.optim.Adam(critic.parameters(), lr=1e-3, betas=(0.5, 0.9))
     for _ in range(200):

@@ -229,7 +229,7 @@ def test_bad_arguments_get_clear_errors(datasets, tmp_path, capsys):
 
 def test_resume_treats_fields_a_checkpoint_lacks_as_defaults(tmp_path):
     from rank3dgan.training.config import config_to_dict, get_preset
-    from rank3dgan.training.loop import check_resumable
+    from rank3dgan.training.resume import check_resumable
 
     def resolved(config):
         return {"preset": "cpu-body", "config": config, "dataset": {"content_hash": "abc"}}

@@ -12,6 +12,9 @@ Rank3DGAN and loaded by the same applications.
     path = train_baseline("linear", "data/lite3000", "runs/linear")
     model = load_baseline(path)
     meshes = model.mesh_list(model.sample_latents(4, seed=0), 0.5)   # [(verts, faces), ...]
+
+:func:`load_system` loads a checkpoint of either format (Rank3DGAN or baseline) from one read
+of the file, dispatching on the format it holds; use it wherever either may be given.
 """
 
 from __future__ import annotations
@@ -35,10 +38,12 @@ from rank3dgan.baselines.common import (
     BaselineError,
     BaselineModel,
     check_kind,
-    peek_format,
     read_baseline,
     save_baseline,
 )
+from rank3dgan.trained.checkpoint import CheckpointFile, open_checkpoint
+from rank3dgan.trained.config import TrainingError
+from rank3dgan.trained.model import load_checkpoint
 
 CHECKPOINT = "checkpoint-last.pt"
 """The checkpoint's name in a baseline run directory (as ``rank3dgan train`` names its own)."""
@@ -60,6 +65,7 @@ __all__ = [
     "BaselineModel",
     "is_baseline",
     "load_baseline",
+    "load_system",
     "presets",
     "resolve_config",
     "train_baseline",
@@ -157,13 +163,20 @@ def train_baseline(
     return out / CHECKPOINT
 
 
-def is_baseline(path: str | os.PathLike) -> bool:
-    """Whether a file is a baseline checkpoint (False for anything else, readable or not)."""
-    return peek_format(path) == FORMAT
+def is_baseline(path: str | os.PathLike | CheckpointFile) -> bool:
+    """Whether a file is a baseline checkpoint (False for anything else, readable or not).
+
+    It reads the file: to load one of either format, call :func:`load_system` instead of this
+    and then a loader (one read, not two).
+    """
+    try:
+        return open_checkpoint(path).format == FORMAT
+    except TrainingError:
+        return False
 
 
-def load_baseline(path: str | os.PathLike, device: str = "cpu") -> BaselineModel:
-    """Rebuild a baseline model from its checkpoint.
+def load_baseline(path: str | os.PathLike | CheckpointFile, device: str = "cpu") -> BaselineModel:
+    """Rebuild a baseline model from its checkpoint (a path or a ``CheckpointFile`` read).
 
     Raises:
         BaselineError: missing, unreadable or foreign file.
@@ -174,3 +187,26 @@ def load_baseline(path: str | os.PathLike, device: str = "cpu") -> BaselineModel
     return model(
         ckpt["state"], tuple(ckpt["attribute_names"]), ckpt["config"], ckpt["record"], device
     )
+
+
+def load_system(
+    path: str | os.PathLike | CheckpointFile, device: str = "cpu", calibrated: bool = True
+) -> Any:
+    """The model a checkpoint of either format holds, from one read of the file.
+
+    Args:
+        path: a checkpoint file or run directory (``rank3dgan train`` or ``rank3dgan baseline
+            train``), or a ``CheckpointFile`` already read (``open_checkpoint``).
+        device: where the networks run.
+        calibrated: for a Rank3DGAN model, apply its stored slider calibration.
+
+    Returns:
+        A ``rank3dgan.trained.TrainedModel`` or a :class:`BaselineModel`.
+
+    Raises:
+        TrainingError: missing, unreadable or foreign file. BaselineError: a damaged baseline.
+    """
+    opened = open_checkpoint(path)
+    if opened.format == FORMAT:
+        return load_baseline(opened, device)
+    return load_checkpoint(opened, device, calibrated=calibrated)

@@ -28,7 +28,8 @@ from torch import Tensor
 
 from rank3dgan.atomic import atomic_path
 from rank3dgan.models.latents import draw_latents
-from rank3dgan.trained.checkpoint import checkpoint_file
+from rank3dgan.trained.checkpoint import CheckpointFile, open_checkpoint
+from rank3dgan.trained.config import TrainingError
 
 FORMAT = "rank3dgan-baseline"
 VERSION = 1
@@ -64,31 +65,22 @@ def save_baseline(
     return path
 
 
-def peek_format(path: str | os.PathLike) -> str | None:
-    """The ``format`` field of a checkpoint file, or None when it is not a readable dict."""
-    try:
-        ckpt = torch.load(checkpoint_file(path), map_location="cpu", weights_only=True)
-    except Exception:  # noqa: BLE001 - any unreadable file is "not ours"
-        return None
-    return ckpt.get("format") if isinstance(ckpt, dict) else None
-
-
-def read_baseline(path: str | os.PathLike) -> dict[str, Any]:
+def read_baseline(path: str | os.PathLike | CheckpointFile) -> dict[str, Any]:
     """Load a baseline checkpoint dict (weights only: no pickled code runs).
+
+    Args:
+        path: a checkpoint file, a run directory, or a ``CheckpointFile`` already read
+            (``rank3dgan.trained.checkpoint.open_checkpoint``).
 
     Raises:
         BaselineError: missing, unreadable, not a baseline checkpoint, or of a newer version.
     """
-    path = checkpoint_file(path)
-    if not path.is_file():
-        raise BaselineError(f"{path}: no such checkpoint; give the file `baseline train` wrote")
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001
-        raise BaselineError(
-            f"{path}: not a readable checkpoint ({exc.__class__.__name__})"
-        ) from exc
-    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
+        opened = open_checkpoint(path)
+    except TrainingError as exc:  # missing or unreadable
+        raise BaselineError(str(exc)) from None
+    ckpt, path = opened.state, opened.path
+    if ckpt.get("format") != FORMAT:
         raise BaselineError(f"{path}: not a rank3dgan baseline checkpoint")
     if int(ckpt.get("version", 0)) > VERSION:
         raise BaselineError(f"{path}: baseline version {ckpt['version']} is newer than this code")

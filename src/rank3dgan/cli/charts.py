@@ -105,9 +105,10 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     charts.add_argument("--json", action="store_true", help="print a JSON summary")
     charts.set_defaults(func=_cmd_charts)
 
+    # No help=: a sub-parser added without one is left out of 'rank3dgan --help' (help=SUPPRESS
+    # would list it as '==SUPPRESS=='); main() rewrites 'charts roundtrip' to this name.
     rt = sub.add_parser(
         "charts-roundtrip",
-        help=argparse.SUPPRESS,
         prog="rank3dgan charts roundtrip",
         description="Round trip mesh -> charts -> mesh; reports the per-vertex error in mm."
         " Give a MESH with its --landmarks/--triplets, or --data DIR for a dataset's meshes.",

@@ -71,7 +71,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "evaluate",
         help="mean-FID, KID, ranking accuracy, attribute control, MMD/COV/1-NNA of a checkpoint",
         description="Evaluate a checkpoint on its dataset's held-out meshes and pairs"
-        " (DESIGN.md section 6). Without --fcn a quick chart FCN is trained first.",
+        " (docs/evaluation.md). Without --fcn a quick chart FCN is trained first.",
     )
     ev.add_argument("--checkpoint", required=True, help="checkpoint (RUN/checkpoint-last.pt)")
     ev.add_argument("--data", required=True, help="the dataset directory it was trained on")

@@ -1,6 +1,6 @@
 """The dataset directory: an atomic writer and a validating loader.
 
-Layout (DESIGN.md §3)::
+Layout (docs/training.md)::
 
     dataset.json    provenance, counts, attribute_names, structure, chart size, file hashes
     template.ply    the shared template mesh

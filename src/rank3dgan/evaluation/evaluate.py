@@ -1,4 +1,4 @@
-"""``rank3dgan evaluate``: every metric of DESIGN.md §6 on one checkpoint and its dataset.
+"""``rank3dgan evaluate``: every metric of docs/evaluation.md on one checkpoint and its dataset.
 
     report = evaluate("RUN/checkpoint-last.pt", "data/lite", fcn="fcn.pt", out_dir="RUN/eval")
 
@@ -9,7 +9,7 @@ meshes (the reference of every distribution metric); a capped subset of its trai
 This module makes the sets and composes the sections: mean-FID / KID (:mod:`.fid_section`),
 ranking (:mod:`.ranking_section`), estimators and slider control (:mod:`.control_section`),
 editing and transfer (:mod:`.editing_section`),
-distribution metrics, the encoder round trip, and the rows against DESIGN.md §7 targets
+distribution metrics, the encoder round trip, and the rows against the targets of docs/targets.md
 (:mod:`.targets`). "Pipeline" is defined in :mod:`.mesh_sets`.
 """
 
@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -42,6 +42,7 @@ from rank3dgan.evaluation.registry import EvaluationError
 from rank3dgan.evaluation.report import strip_private
 from rank3dgan.evaluation.targets import TARGETS as TARGETS
 from rank3dgan.evaluation.targets import secondary_rows, target_rows
+from rank3dgan.trained.checkpoint import CheckpointFile
 
 MM = 1000.0
 
@@ -79,73 +80,29 @@ def evaluate(
             a bad FCN.
     """
     from rank3dgan.data import load_dataset
-    from rank3dgan.trained import load_checkpoint
 
     start = time.perf_counter()
     timings: dict[str, float] = {}
     cfg = config if n_samples is None else EvalConfig(**{**asdict(config), "n_samples": n_samples})
     if cfg.n_samples < 2:
         raise EvaluationError(f"n_samples must be >= 2, got {cfg.n_samples}")
-    model = (
-        load_checkpoint(checkpoint, device, calibrated=calibrated)
-        if isinstance(checkpoint, (str, os.PathLike))
-        else checkpoint
-    )
+    model = _load(checkpoint, device, calibrated)
     ds = load_dataset(data_dir)
     check_match(model, ds)
     rng = np.random.default_rng(cfg.seed)
-    holdout = np.flatnonzero(ds.mesh_split == 1)
-    train = np.flatnonzero(ds.mesh_split == 0)
-    if len(holdout) < 4:
-        raise EvaluationError(
-            f"{ds.path}: {len(holdout)} held-out meshes; prepare it with --holdout > 0"
-        )
-    if len(train) > cfg.max_train_reference:
-        train = np.sort(rng.choice(train, cfg.max_train_reference, replace=False))
-    real_holdout = np.asarray(ds.verts[holdout], np.float32)  # (H, V, 3)
-    real_train = np.asarray(ds.verts[train], np.float32)  # (T, V, 3)
-    pipe_holdout = pipeline(model, real_holdout, cfg.batch)
-    pipe_train = pipeline(model, real_train, cfg.batch)
-    # Generated meshes are compared with real ones that took the same path: G's own vertices
-    # (basis output) with the raw meshes, lifted charts with meshes through the same lift.
-    exact = getattr(model.generator, "config", None) is not None and (
-        getattr(model.generator.config, "output", "charts") == "basis"
-    )
-    ref_holdout, ref_train = (real_holdout, real_train) if exact else (pipe_holdout, pipe_train)
+    sets = real_sets(model, ds, cfg, rng)
     timings["real_pipeline"] = time.perf_counter() - start
 
     # -- generated set --------------------------------------------------------------------
     t = time.perf_counter()
-    z = model.sample_latents(cfg.n_samples, seed=cfg.seed)
-    g = torch.Generator().manual_seed(cfg.seed)
-    r = (torch.rand(cfg.n_samples, model.num_attributes, generator=g) * 2 - 1).to(model.device)
-    gen_charts, gen_verts = generate(model, z, r, cfg.batch)
+    gen_charts, gen_verts = generated_set(model, cfg)
     timings["generate"] = time.perf_counter() - t
-
-    report: dict[str, Any] = {
-        "checkpoint": str(checkpoint) if isinstance(checkpoint, (str, os.PathLike)) else None,
-        "data": str(ds.path),
-        "step": int(model.step),
-        "attributes": list(model.attribute_names),
-        "counts": {
-            "generated": cfg.n_samples,
-            "holdout": len(holdout),
-            "train_reference": len(train),
-        },
-        "config": asdict(cfg),
-        "calibration": None
-        if model.calibration is None
-        else {
-            "low": model.calibration.low.tolist(),
-            "high": model.calibration.high.tolist(),
-            "note": "user r in [-1, 1] maps linearly onto G's r in [low, high]",
-        },
-    }
+    report = _header(checkpoint, model, ds, cfg, sets)
 
     # -- mean-FID / KID on FCN features ---------------------------------------------------
     t = time.perf_counter()
     net, fcn_info = resolve_fcn(fcn, data_dir, ds, cfg, device)
-    report.update(fid_report(net, real_charts(model, real_holdout), gen_charts, cfg, rng))
+    report.update(fid_report(net, real_charts(model, sets.real_holdout), gen_charts, cfg, rng))
     report["fcn"] = fcn_info
     timings["fid"] = time.perf_counter() - t
 
@@ -156,64 +113,22 @@ def evaluate(
 
     # -- estimators and attribute control -------------------------------------------------
     t = time.perf_counter()
-    near_pipe = nearest_real(mesh_distances(pipe_holdout, real_train))
-    near_raw = nearest_real(mesh_distances(real_holdout, real_train))
-    near_ref = near_raw if exact else near_pipe
-    names, targets_train, targets_holdout = known_attributes(ds, train, holdout)
-    closed = ds.structure.kind == "sphere"
-    up = up_axis(ds)
-    ridge = RidgeEstimator.fit(ref_train, targets_train, names) if names else None
-    report["estimator"] = estimator_report(ridge, ref_holdout, targets_holdout, names)
-    refs = References(ds, real_train, closed, up, near_ref["mean_mm"], ridge, targets_train)
-    report["geometric_real"] = {
-        k: {"mean": float(v.mean()), "sd": float(v.std()), "p2": float(np.percentile(v, 2)),
-            "p98": float(np.percentile(v, 98))}
-        for k, v in refs.train_measures.items()
-    }  # fmt: skip
-    report["control"] = control_report(model, ds, cfg, ridge, names, refs, near_ref["mean_mm"])
+    near_pipe = nearest_real(mesh_distances(sets.pipe_holdout, sets.real_train))
+    near_raw = nearest_real(mesh_distances(sets.real_holdout, sets.real_train))
+    near_ref = near_raw if sets.exact else near_pipe
+    report.update(control_section(model, ds, cfg, sets, near_ref["mean_mm"]))
     timings["control"] = time.perf_counter() - t
 
     # -- distribution metrics ------------------------------------------------------------
     t = time.perf_counter()
-    m = min(len(gen_verts), len(real_holdout))
-    gen_m = gen_verts[:m]
-    ref_m = real_holdout[rng.permutation(len(real_holdout))[:m]]
-    d_gr = mesh_distances(gen_m, ref_m)
-    report.update(mmd_cov(d_gr))
-    report.update(one_nna(mesh_distances(gen_m, gen_m), d_gr, mesh_distances(ref_m, ref_m)))
-    report["distribution_meshes"] = m
-    near_gen = nearest_real(mesh_distances(gen_verts, real_train))
-    report["nearest_real"] = {
-        "generated_mm": near_gen["mean_mm"],
-        "holdout_pipeline_mm": near_pipe["mean_mm"],
-        "holdout_raw_mm": near_raw["mean_mm"],
-        "reference": "raw held-out meshes (G makes vertices)"
-        if exact
-        else ("held-out meshes through the same chart -> mesh pipeline"),
-        "ratio": near_gen["mean_mm"] / max(near_ref["mean_mm"], 1e-12),
-        "generated_median_mm": near_gen["median_mm"],
-        "holdout_pipeline_median_mm": near_pipe["median_mm"],
-    }
+    report.update(distribution_section(gen_verts, sets.real_holdout, rng))
+    near_gen = nearest_real(mesh_distances(gen_verts, sets.real_train))
+    report["nearest_real"] = nearest_report(near_gen, near_pipe, near_raw, sets.exact)
     timings["distribution"] = time.perf_counter() - t
 
     # -- encoder round trip ---------------------------------------------------------------
     t = time.perf_counter()
-    recon = np.concatenate([
-        model.reconstruct(torch.from_numpy(real_holdout[s : s + cfg.batch])).cpu().numpy()
-        for s in range(0, len(real_holdout), cfg.batch)
-    ])  # fmt: skip
-    report["reconstruction_mm"] = float(np.linalg.norm(recon - real_holdout, axis=-1).mean() * MM)
-    enc_only = np.concatenate([
-        model.meshes(*model.encode(
-            torch.from_numpy(real_holdout[s : s + cfg.batch]), refine_steps=0)).cpu().numpy()
-        for s in range(0, len(real_holdout), cfg.batch)
-    ])  # fmt: skip
-    report["reconstruction_encoder_only_mm"] = float(
-        np.linalg.norm(enc_only - real_holdout, axis=-1).mean() * MM
-    )
-    report["pipeline_roundtrip_mm"] = float(
-        np.linalg.norm(pipe_holdout - real_holdout, axis=-1).mean() * MM
-    )
+    report.update(reconstruction_section(model, sets, cfg.batch))
     timings["reconstruction"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -222,7 +137,7 @@ def evaluate(
                                            cfg.editing_edits, cfg.seed)  # fmt: skip
     timings["editing"] = time.perf_counter() - t
 
-    report["targets"] = target_rows(report, closed)
+    report["targets"] = target_rows(report, ds.structure.kind == "sphere")
     report["secondary"] = secondary_rows(report)
     timings["total"] = time.perf_counter() - start
     report["seconds"] = timings
@@ -234,7 +149,190 @@ def evaluate(
     return strip_private(report)
 
 
-# Names this module held before its sections moved out (issue #20), kept for code that imports
+@dataclass(frozen=True)
+class RealSets:
+    """The real meshes the sections compare generated ones with."""
+
+    holdout: np.ndarray
+    """(H,) indices of the dataset's held-out meshes (the distribution metrics' reference)."""
+    train: np.ndarray
+    """(T,) indices of training meshes, at most ``max_train_reference`` of them."""
+    real_holdout: np.ndarray
+    """(H, V, 3) their vertices, metres."""
+    real_train: np.ndarray
+    """(T, V, 3)."""
+    pipe_holdout: np.ndarray
+    """(H, V, 3) the held-out meshes through the chart -> mesh pipeline."""
+    pipe_train: np.ndarray
+    """(T, V, 3)."""
+    exact: bool
+    """G makes vertices (basis output), so generated meshes compare with the raw meshes;
+    otherwise with meshes that went through the same lift (:mod:`.mesh_sets`)."""
+
+    @property
+    def ref_holdout(self) -> np.ndarray:
+        return self.real_holdout if self.exact else self.pipe_holdout
+
+    @property
+    def ref_train(self) -> np.ndarray:
+        return self.real_train if self.exact else self.pipe_train
+
+
+def real_sets(model: Any, ds: Any, cfg: EvalConfig, rng: np.random.Generator) -> RealSets:
+    """The held-out meshes and a capped subset of the training meshes, raw and through the
+    pipeline (``rng`` draws the subset).
+
+    Raises:
+        EvaluationError: fewer than 4 held-out meshes.
+    """
+    holdout = np.flatnonzero(ds.mesh_split == 1)
+    train = np.flatnonzero(ds.mesh_split == 0)
+    if len(holdout) < 4:
+        raise EvaluationError(
+            f"{ds.path}: {len(holdout)} held-out meshes; prepare it with --holdout > 0"
+        )
+    if len(train) > cfg.max_train_reference:
+        train = np.sort(rng.choice(train, cfg.max_train_reference, replace=False))
+    real_holdout = np.asarray(ds.verts[holdout], np.float32)  # (H, V, 3)
+    real_train = np.asarray(ds.verts[train], np.float32)  # (T, V, 3)
+    exact = getattr(model.generator, "config", None) is not None and (
+        getattr(model.generator.config, "output", "charts") == "basis"
+    )
+    return RealSets(
+        holdout, train, real_holdout, real_train,
+        pipeline(model, real_holdout, cfg.batch), pipeline(model, real_train, cfg.batch), exact,
+    )  # fmt: skip
+
+
+def generated_set(model: Any, cfg: EvalConfig) -> tuple[Any, np.ndarray]:
+    """``n_samples`` meshes G(z, r), z ~ N(0, I) and r ~ U(-1, 1)^A drawn from ``cfg.seed``.
+
+    Returns:
+        Their charts and vertices (N, V, 3), as :func:`.mesh_sets.generate` gives them.
+    """
+    z = model.sample_latents(cfg.n_samples, seed=cfg.seed)
+    g = torch.Generator().manual_seed(cfg.seed)
+    r = (torch.rand(cfg.n_samples, model.num_attributes, generator=g) * 2 - 1).to(model.device)
+    return generate(model, z, r, cfg.batch)
+
+
+def nearest_report(near_gen: dict, near_pipe: dict, near_raw: dict, exact: bool) -> dict:
+    """``nearest_real``: how far generated meshes lie from their nearest training mesh, over
+    how far held-out meshes (raw when G makes vertices, else through the pipeline) lie."""
+    near_ref = near_raw if exact else near_pipe
+    return {
+        "generated_mm": near_gen["mean_mm"],
+        "holdout_pipeline_mm": near_pipe["mean_mm"],
+        "holdout_raw_mm": near_raw["mean_mm"],
+        "reference": "raw held-out meshes (G makes vertices)"
+        if exact
+        else ("held-out meshes through the same chart -> mesh pipeline"),
+        "ratio": near_gen["mean_mm"] / max(near_ref["mean_mm"], 1e-12),
+        "generated_median_mm": near_gen["median_mm"],
+        "holdout_pipeline_median_mm": near_pipe["median_mm"],
+    }
+
+
+def _load(checkpoint: Any, device: str | torch.device, calibrated: bool) -> Any:
+    """The ``TrainedModel`` of a checkpoint path or ``CheckpointFile`` (a model as it is)."""
+    from rank3dgan.trained import load_checkpoint
+
+    if isinstance(checkpoint, (str, os.PathLike, CheckpointFile)):
+        return load_checkpoint(checkpoint, device, calibrated=calibrated)
+    return checkpoint
+
+
+def _header(checkpoint: Any, model: Any, ds: Any, cfg: EvalConfig, sets: RealSets) -> dict:
+    """The report's first fields: what was evaluated, on what, with how many meshes."""
+    if isinstance(checkpoint, CheckpointFile):
+        name = str(checkpoint.path)
+    else:
+        name = str(checkpoint) if isinstance(checkpoint, (str, os.PathLike)) else None
+    calibration = model.calibration
+    return {
+        "checkpoint": name,
+        "data": str(ds.path),
+        "step": int(model.step),
+        "attributes": list(model.attribute_names),
+        "counts": {
+            "generated": cfg.n_samples,
+            "holdout": len(sets.holdout),
+            "train_reference": len(sets.train),
+        },
+        "config": asdict(cfg),
+        "calibration": None
+        if calibration is None
+        else {
+            "low": calibration.low.tolist(),
+            "high": calibration.high.tolist(),
+            "note": "user r in [-1, 1] maps linearly onto G's r in [low, high]",
+        },
+    }
+
+
+def control_section(
+    model: Any, ds: Any, cfg: EvalConfig, sets: RealSets, holdout_nearest_mm: float
+) -> dict[str, Any]:
+    """``estimator``, ``geometric_real`` and ``control``: the ridge estimator of the known
+    attributes, the real measures' spread and each slider's effect and leakage
+    (:mod:`.control_section`)."""
+    names, targets_train, targets_holdout = known_attributes(ds, sets.train, sets.holdout)
+    ridge = RidgeEstimator.fit(sets.ref_train, targets_train, names) if names else None
+    refs = References(
+        ds, sets.real_train, ds.structure.kind == "sphere", up_axis(ds), holdout_nearest_mm,
+        ridge, targets_train,
+    )  # fmt: skip
+    return {
+        "estimator": estimator_report(ridge, sets.ref_holdout, targets_holdout, names),
+        "geometric_real": {
+            k: {"mean": float(v.mean()), "sd": float(v.std()), "p2": float(np.percentile(v, 2)),
+                "p98": float(np.percentile(v, 98))}
+            for k, v in refs.train_measures.items()
+        },
+        "control": control_report(model, ds, cfg, ridge, names, refs, holdout_nearest_mm),
+    }  # fmt: skip
+
+
+def distribution_section(
+    gen_verts: np.ndarray, real_holdout: np.ndarray, rng: np.random.Generator
+) -> dict[str, Any]:
+    """MMD, COV and 1-NNA of as many generated meshes (M, V, 3) as held-out ones, the held-out
+    ones in an order ``rng`` draws."""
+    m = min(len(gen_verts), len(real_holdout))
+    gen_m = gen_verts[:m]
+    ref_m = real_holdout[rng.permutation(len(real_holdout))[:m]]
+    d_gr = mesh_distances(gen_m, ref_m)
+    out = dict(mmd_cov(d_gr))
+    out.update(one_nna(mesh_distances(gen_m, gen_m), d_gr, mesh_distances(ref_m, ref_m)))
+    out["distribution_meshes"] = m
+    return out
+
+
+def reconstruction_section(model: Any, sets: RealSets, batch: int) -> dict[str, float]:
+    """Mean per-vertex error (mm) of G(E(x)) on the held-out meshes, with and without E's
+    refinement steps, and of the chart pipeline alone."""
+    real = sets.real_holdout
+    recon = np.concatenate([
+        model.reconstruct(torch.from_numpy(real[s : s + batch])).cpu().numpy()
+        for s in range(0, len(real), batch)
+    ])  # fmt: skip
+    enc_only = np.concatenate([
+        model.meshes(*model.encode(
+            torch.from_numpy(real[s : s + batch]), refine_steps=0)).cpu().numpy()
+        for s in range(0, len(real), batch)
+    ])  # fmt: skip
+    return {
+        "reconstruction_mm": float(np.linalg.norm(recon - real, axis=-1).mean() * MM),
+        "reconstruction_encoder_only_mm": float(
+            np.linalg.norm(enc_only - real, axis=-1).mean() * MM
+        ),
+        "pipeline_roundtrip_mm": float(
+            np.linalg.norm(sets.pipe_holdout - real, axis=-1).mean() * MM
+        ),
+    }
+
+
+# Names this module held before its sections moved out, kept for code that imports
 # them from here: tests use _check_match, benchmarks/fid_curve.py _generate and _real_charts.
 # EvalConfig, TARGETS and RELATED are imported above under their own names for the same reason.
 _References, _known_attributes, _estimator_report, _control = (

@@ -158,13 +158,31 @@ def write_report(report: dict, out_dir: str | os.PathLike, model: Any, ds: Any, 
     with atomic_path(out / "results.json") as tmp:
         tmp.write_text(json.dumps(clean, indent=1) + "\n")
     lines = [
+        *_target_lines(clean),
+        *_quality_lines(clean, pictures),
+        *_editing_lines(clean.get("editing") or {}),
+        *_ranking_lines(clean.get("ranking_accuracy"), pictures),
+        *_control_lines(clean, pictures),
+        *_estimator_lines(clean.get("estimator", {})),
+        f"Seconds: {', '.join(f'{k} {v:.1f}' for k, v in clean['seconds'].items())}.",
+        "",
+    ]
+    path = out / "report.md"
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines))
+    return path
+
+
+def _target_lines(clean: dict) -> list[str]:
+    """The report's title, what was evaluated, and the targets and secondary rows."""
+    lines = [
         "# Evaluation report",
         "",
         f"Checkpoint `{clean.get('checkpoint')}` (step {clean['step']}), data `{clean['data']}`.",
         f"Generated {clean['counts']['generated']} meshes; {clean['counts']['holdout']} held-out "
         f"and {clean['counts']['train_reference']} training reference meshes.",
         "",
-        "## Targets (DESIGN.md §7)",
+        "## Targets (docs/targets.md)",
         "",
         "| metric | value | target | met |",
         "|---|---|---|---|",
@@ -183,8 +201,13 @@ def write_report(report: dict, out_dir: str | os.PathLike, model: Any, ds: Any, 
             lines.append(
                 f"| {key} | {_fmt(row['value'])} | {op} {row['target']} | {_fmt(row['met'])} |"
             )
+    return lines
+
+
+def _quality_lines(clean: dict, pictures: dict[str, str]) -> list[str]:
+    """The quality and distribution table, the FCN line and the nearest-real picture."""
     kid_g, kid_f = clean["kid"], clean["kid_real_floor"]
-    lines += [
+    lines = [
         "",
         "## Quality and distribution",
         "",
@@ -212,110 +235,132 @@ def write_report(report: dict, out_dir: str | os.PathLike, model: Any, ds: Any, 
     ]
     if "nearest" in pictures:
         lines += [f"![nearest real]({pictures['nearest']})", ""]
-    lines += _editing_lines(clean.get("editing") or {})
-    rank = clean.get("ranking_accuracy")
-    if rank:
-        lines += ["## Ranking accuracy (critic rank head, held-out real pairs)", ""]
-        for name, entry in rank.items():
-            if isinstance(entry, dict):
-                bins = ", ".join(
-                    f"[{b['gap_low']:.2f}, {b['gap_high']:.2f}]: {_fmt(b['accuracy'])} "
-                    f"({b['pairs']})"
-                    for b in entry.get("by_gap", [])
-                )
-                lines.append(
-                    f"- {name}: {_fmt(entry.get('accuracy'))} on {entry.get('pairs')} pairs; "
-                    f"by gap {bins}"
-                )
-        lines.append("")
-        if "ranking" in pictures:
-            lines += [f"![ranking by gap]({pictures['ranking']})", ""]
-    control = clean.get("control")
-    if control:
-        cal = clean.get("calibration")
-        lines += [
-            "## Attribute control",
-            "",
-            f"{control['latents']} latents, r from -1 to 1 in {control['steps']} steps "
-            "(other r = 0)"
-            + (
-                f"; slider calibration on (user r ±1 -> G's r {cal['low']} … {cal['high']})"
-                if cal
-                else "; no slider calibration"
+    return lines
+
+
+def _ranking_lines(rank: dict | None, pictures: dict[str, str]) -> list[str]:
+    """The ranking section: held-out accuracy per attribute, by attribute gap."""
+    if not rank:
+        return []
+    lines = ["## Ranking accuracy (critic rank head, held-out real pairs)", ""]
+    for name, entry in rank.items():
+        if isinstance(entry, dict):
+            bins = ", ".join(
+                f"[{b['gap_low']:.2f}, {b['gap_high']:.2f}]: {_fmt(b['accuracy'])} ({b['pairs']})"
+                for b in entry.get("by_gap", [])
             )
-            + ". Effect = mean over latents of the measure's change from r = -1 to +1 in real "
-            "SDs; leakage into j = (E|Δj|/σj) ÷ (E|Δtarget|/σtarget); excess = what moves "
-            "beyond the real data's own slope of j on the target.",
+            lines.append(
+                f"- {name}: {_fmt(entry.get('accuracy'))} on {entry.get('pairs')} pairs; "
+                f"by gap {bins}"
+            )
+    lines.append("")
+    if "ranking" in pictures:
+        lines += [f"![ranking by gap]({pictures['ranking']})", ""]
+    return lines
+
+
+def _control_lines(clean: dict, pictures: dict[str, str]) -> list[str]:
+    """The attribute control section: how it was measured, then one block per attribute."""
+    control = clean.get("control")
+    if not control:
+        return []
+    cal = clean.get("calibration")
+    lines = [
+        "## Attribute control",
+        "",
+        f"{control['latents']} latents, r from -1 to 1 in {control['steps']} steps "
+        "(other r = 0)"
+        + (
+            f"; slider calibration on (user r ±1 -> G's r {cal['low']} … {cal['high']})"
+            if cal
+            else "; no slider calibration"
+        )
+        + ". Effect = mean over latents of the measure's change from r = -1 to +1 in real "
+        "SDs; leakage into j = (E|Δj|/σj) ÷ (E|Δtarget|/σtarget); excess = what moves "
+        "beyond the real data's own slope of j on the target.",
+        "",
+    ]
+    for name, entry in control.items():
+        if isinstance(entry, dict):
+            lines += _attribute_lines(name, entry, pictures)
+    return lines
+
+
+def _attribute_lines(name: str, entry: dict, pictures: dict[str, str]) -> list[str]:
+    """One attribute's control block: effect, ends and leakage table, the ridge warning, the
+    secondary rows and its pictures."""
+    near = _fmt(entry["sweep_nearest_real_mm"])
+    ratio = _fmt(entry["sweep_nearest_real_ratio"])
+    lines: list[str] = []
+    if entry.get("effect_measure"):
+        ends = entry["ends"]
+        lines += [
+            f"**{name}**: effect {_fmt(entry['effect_sd'])} SD of "
+            f"`{entry['effect_measure']}` (trusted: {entry['effect_trusted']}); ends "
+            f"{_fmt(ends['low_end_median'])} … {_fmt(ends['high_end_median'])} against "
+            f"the real 2nd–98th percentiles {_fmt(ends['real_p2'])} … "
+            f"{_fmt(ends['real_p98'])} ({_fmt(ends['low_end_below_p2'])} of the low ends "
+            f"below, {_fmt(ends['high_end_above_p98'])} of the high ends above); sweep "
+            f"meshes {near} mm from the nearest training mesh ({ratio}× held-out).",
+            "",
+            "| measure | Δ (SD) | leakage | real slope | excess |",
+            "|---|---|---|---|---|",
+        ]
+        leaks = sorted(entry["leakage"].items(), key=lambda kv: -kv[1]["leakage"])
+        lines += [
+            f"| {k} | {_fmt(v['effect_sd'])} | {_fmt(v['leakage'])} | "
+            f"{_fmt(v['real_slope'])} | {_fmt(v['leakage_excess'])} |"
+            for k, v in leaks
+        ]
+        lines.append("")
+    else:
+        lines += [f"**{name}**: no independent measure; sweep meshes {near} mm.", ""]
+    if not entry.get("ridge_trusted", True):
+        lines += [
+            f"Ridge numbers for {name} are not trustworthy: the sweep meshes are "
+            f"{ratio}× further from the nearest training mesh than held-out real "
+            "meshes are, and a linear estimator extrapolates off the data.",
             "",
         ]
-        for name, entry in control.items():
-            if not isinstance(entry, dict):
-                continue
-            near = _fmt(entry["sweep_nearest_real_mm"])
-            ratio = _fmt(entry["sweep_nearest_real_ratio"])
-            if entry.get("effect_measure"):
-                ends = entry["ends"]
-                lines += [
-                    f"**{name}**: effect {_fmt(entry['effect_sd'])} SD of "
-                    f"`{entry['effect_measure']}` (trusted: {entry['effect_trusted']}); ends "
-                    f"{_fmt(ends['low_end_median'])} … {_fmt(ends['high_end_median'])} against "
-                    f"the real 2nd–98th percentiles {_fmt(ends['real_p2'])} … "
-                    f"{_fmt(ends['real_p98'])} ({_fmt(ends['low_end_below_p2'])} of the low ends "
-                    f"below, {_fmt(ends['high_end_above_p98'])} of the high ends above); sweep "
-                    f"meshes {near} mm from the nearest training mesh ({ratio}× held-out).",
-                    "",
-                    "| measure | Δ (SD) | leakage | real slope | excess |",
-                    "|---|---|---|---|---|",
-                ]
-                leaks = sorted(entry["leakage"].items(), key=lambda kv: -kv[1]["leakage"])
-                lines += [
-                    f"| {k} | {_fmt(v['effect_sd'])} | {_fmt(v['leakage'])} | "
-                    f"{_fmt(v['real_slope'])} | {_fmt(v['leakage_excess'])} |"
-                    for k, v in leaks
-                ]
-                lines.append("")
-            else:
-                lines += [f"**{name}**: no independent measure; sweep meshes {near} mm.", ""]
-            if not entry.get("ridge_trusted", True):
-                lines += [
-                    f"Ridge numbers for {name} are not trustworthy: the sweep meshes are "
-                    f"{ratio}× further from the nearest training mesh than held-out real "
-                    "meshes are, and a linear estimator extrapolates off the data.",
-                    "",
-                ]
-            sec = entry.get("secondary", {})
-            rows = []
-            if "rho_mean" in sec:
-                rows.append(
-                    f"| ridge | {_fmt(sec['rho_mean'])} ± {_fmt(sec['rho_sd'])} | "
-                    f"{_fmt(sec['monotonic_rate'])} | {_fmt(sec['dynamic_range'])} |"
-                )
-            rows += [
-                f"| {g_name} | {_fmt(g['rho_mean'])} ± {_fmt(g['rho_sd'])} | "
-                f"{_fmt(g['monotonic_rate'])} | {_fmt(g['dynamic_range'])} |"
-                for g_name, g in sec.get("geometric", {}).items()
-            ]
-            if rows:
-                lines += [
-                    f"Secondary (blind to size: a Spearman is 1.0 for any monotone drift), {name}:",
-                    "",
-                    "| measure | rho mean ± sd | monotonic steps | dynamic range |",
-                    "|---|---|---|---|",
-                    *rows,
-                    "",
-                ]
-            for key in (f"control_{name}", f"sweep_{name}"):
-                if key in pictures:
-                    lines += [f"![{key}]({pictures[key]})", ""]
-    est = clean.get("estimator", {})
+    lines += _secondary_lines(name, entry.get("secondary", {}))
+    for key in (f"control_{name}", f"sweep_{name}"):
+        if key in pictures:
+            lines += [f"![{key}]({pictures[key]})", ""]
+    return lines
+
+
+def _secondary_lines(name: str, sec: dict) -> list[str]:
+    """An attribute's secondary (Spearman) rows: the ridge estimator's and each measure's."""
+    rows = []
+    if "rho_mean" in sec:
+        rows.append(
+            f"| ridge | {_fmt(sec['rho_mean'])} ± {_fmt(sec['rho_sd'])} | "
+            f"{_fmt(sec['monotonic_rate'])} | {_fmt(sec['dynamic_range'])} |"
+        )
+    rows += [
+        f"| {g_name} | {_fmt(g['rho_mean'])} ± {_fmt(g['rho_sd'])} | "
+        f"{_fmt(g['monotonic_rate'])} | {_fmt(g['dynamic_range'])} |"
+        for g_name, g in sec.get("geometric", {}).items()
+    ]
+    if not rows:
+        return []
+    return [
+        f"Secondary (blind to size: a Spearman is 1.0 for any monotone drift), {name}:",
+        "",
+        "| measure | rho mean ± sd | monotonic steps | dynamic range |",
+        "|---|---|---|---|",
+        *rows,
+        "",
+    ]
+
+
+def _estimator_lines(est: dict) -> list[str]:
+    """The estimator check: the ridge estimator's RMSE and R² on held-out real meshes."""
     rows = [(k, v) for k, v in est.items() if isinstance(v, dict)]
-    if rows:
-        lines += ["## Estimator check (held-out real meshes through the pipeline)", "",
-                  "| attribute | RMSE | R² |", "|---|---|---|"]  # fmt: skip
-        lines += [f"| {k} | {_fmt(v['holdout_rmse'])} | {_fmt(v['holdout_r2'])} |" for k, v in rows]
-        lines.append("")
-    lines += [f"Seconds: {', '.join(f'{k} {v:.1f}' for k, v in clean['seconds'].items())}.", ""]
-    path = out / "report.md"
-    with atomic_path(path) as tmp:
-        tmp.write_text("\n".join(lines))
-    return path
+    if not rows:
+        return []
+    lines = ["## Estimator check (held-out real meshes through the pipeline)", "",
+             "| attribute | RMSE | R² |", "|---|---|---|"]  # fmt: skip
+    lines += [f"| {k} | {_fmt(v['holdout_rmse'])} | {_fmt(v['holdout_r2'])} |" for k, v in rows]
+    lines.append("")
+    return lines

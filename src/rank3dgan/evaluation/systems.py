@@ -33,6 +33,7 @@ from rank3dgan.evaluation.measures import MEASURE_OF, slider_effect
 from rank3dgan.evaluation.registry import EvaluationError
 from rank3dgan.evaluation.shapes import calibrate_neck_ratio, shape_measures
 from rank3dgan.geometry.pointcloud import surface_points
+from rank3dgan.trained.checkpoint import CheckpointFile
 
 Mesh = tuple[np.ndarray, np.ndarray]
 Cloud = tuple[np.ndarray, np.ndarray]
@@ -187,26 +188,8 @@ def evaluate_system(
     faces = np.asarray(dataset.faces)
     real_train = np.asarray(dataset.verts[train], dtype=np.float64)
     real_holdout = np.asarray(dataset.verts[holdout], dtype=np.float64)
-    body = dataset.structure.kind == "sphere"
-    lm = dict(zip(dataset.structure.landmark_names, dataset.structure.landmarks, strict=True))
-    arms = body and "neck_back" in lm and ("raised_arms" in dataset.attribute_names)
-    neck_ratio = calibrate_neck_ratio(real_train[:24], faces, lm["neck_back"]) if arms else 0.83
-
-    def measure(meshes: Sequence[Mesh], template: bool) -> dict[str, np.ndarray]:
-        out = shape_measures(meshes, arms=arms, neck_ratio=neck_ratio)
-        if not body:
-            out.pop("volume")
-        if template and ridge is not None:
-            pred = ridge.predict(np.stack([v for v, _ in meshes]))
-            for q, name in enumerate(names):
-                out[f"ridge {name}"] = pred[:, q]
-        return out
-
     template_meshes = bool(getattr(system, "fixed_topology", False))
-    ridge = None
-    if template_meshes and any(MEASURE_OF.get(n) is None for n in names):
-        cols = [dataset.attribute_names.index(n) for n in names]
-        ridge = RidgeEstimator.fit(real_train, dataset.attributes[train][:, cols], list(names))
+    measure = Measures.of(dataset, names, train, real_train, template_meshes)
     say(f"measuring {len(train)} real meshes")
     real = measure([(v, faces) for v in real_train], template=True)
     real_truth = {n: dataset.attributes[train, dataset.attribute_names.index(n)] for n in names}
@@ -218,8 +201,8 @@ def evaluate_system(
         "measures": {
             "names": sorted(real),
             "volume": "exact for closed meshes; occupancy of the sealed surface samples otherwise",
-            "arms": f"geodesic hand tips, neck at {neck_ratio:.3f} of the head top"
-            if arms
+            "arms": f"geodesic hand tips, neck at {measure.neck_ratio:.3f} of the head top"
+            if measure.arms
             else None,
         },
         "control": {},
@@ -235,37 +218,8 @@ def evaluate_system(
         gen_seconds += time.perf_counter() - t
         gen_count += len(meshes)
         say(f"{name}: measuring {len(meshes)} sweep meshes")
-        m = measure(meshes, template_meshes)
-        target = MEASURE_OF.get(name) if MEASURE_OF.get(name) in m else None
-        if target is None and f"ridge {name}" in m:
-            target = f"ridge {name}"
-        entry: dict[str, Any] = {"effect_measure": target}
-        if target is None:
-            entry["note"] = (
-                "no independent measure of this attribute without the template's"
-                " correspondence: effect not measured"
-            )
-        else:
-            grid = {k: v.reshape(config.sweeps, config.steps) for k, v in m.items()}
-            keep = np.isfinite(grid[target]).all(axis=1)
-            for v in grid.values():
-                keep &= np.isfinite(v).all(axis=1)
-            entry["sweeps_measured"] = int(keep.sum())
-            if keep.sum() >= 2:
-                others = {k: v[keep] for k, v in grid.items() if k != target}
-                entry.update(
-                    slider_effect(
-                        grid[target][keep],
-                        others,
-                        real[target],
-                        {k: real[k] for k in others},
-                        real_truth[name],
-                    )
-                )
-        entry["sweep_means"] = {
-            k: np.nanmean(v.reshape(config.sweeps, -1), 0).tolist() for k, v in m.items()
-        }
-        report["control"][name] = entry
+        swept = measure(meshes, template_meshes)
+        report["control"][name] = control_entry(name, swept, real, real_truth[name], config)
 
     # Nearest real by Chamfer: random samples, and held-out meshes for the unit.
     z = system.sample_latents(config.samples, seed=config.seed + 1)
@@ -276,14 +230,117 @@ def evaluate_system(
     gen_seconds += time.perf_counter() - t
     gen_count += len(samples)
     say("nearest real by Chamfer")
-    ref_clouds = _clouds([(v, faces) for v in real_train], config.points, config.seed)
+    real_meshes = ([(v, faces) for v in real_train], [(v, faces) for v in real_holdout])
+    report["nearest_real"] = chamfer_report(samples, *real_meshes, config)
+    report["generation_seconds_per_mesh"] = gen_seconds / max(gen_count, 1)
+    report["seconds"] = time.perf_counter() - start
+    return report
+
+
+@dataclass(frozen=True)
+class Measures:
+    """The measures meshes are judged by: ``shape_measures`` (extents, volume on a body, the
+    arms when the dataset ranks them) and, on meshes that share the template, the ridge
+    estimator of each attribute (``ridge NAME``)."""
+
+    names: tuple[str, ...]
+    """The model's attributes, in r's order."""
+    body: bool
+    """Closed (sphere-chart) meshes: volume is measured."""
+    arms: bool
+    """A body dataset with ``raised_arms`` and a ``neck_back`` landmark: arm measures too."""
+    neck_ratio: float
+    """Neck height / head-top height above the soles (``calibrate_neck_ratio``; 0.83 without
+    the arm measures)."""
+    ridge: RidgeEstimator | None
+    """Fitted where meshes share the template and an attribute has no geometric measure."""
+
+    @classmethod
+    def of(
+        cls,
+        dataset: Any,
+        names: tuple[str, ...],
+        train: np.ndarray,
+        real_train: np.ndarray,
+        template_meshes: bool,
+    ) -> Measures:
+        """The measures of a dataset, fitted on its training meshes ``train`` (T,) whose
+        vertices are ``real_train`` (T, V, 3)."""
+        faces = np.asarray(dataset.faces)
+        body = dataset.structure.kind == "sphere"
+        lm = dict(zip(dataset.structure.landmark_names, dataset.structure.landmarks, strict=True))
+        arms = body and "neck_back" in lm and ("raised_arms" in dataset.attribute_names)
+        neck_ratio = calibrate_neck_ratio(real_train[:24], faces, lm["neck_back"]) if arms else 0.83
+        ridge = None
+        if template_meshes and any(MEASURE_OF.get(n) is None for n in names):
+            cols = [dataset.attribute_names.index(n) for n in names]
+            ridge = RidgeEstimator.fit(real_train, dataset.attributes[train][:, cols], list(names))
+        return cls(names, body, arms, neck_ratio, ridge)
+
+    def __call__(self, meshes: Sequence[Mesh], template: bool) -> dict[str, np.ndarray]:
+        """Measure name -> (M,) values of the meshes (the ridge ones with ``template``)."""
+        out = shape_measures(meshes, arms=self.arms, neck_ratio=self.neck_ratio)
+        if not self.body:
+            out.pop("volume")
+        if template and self.ridge is not None:
+            pred = self.ridge.predict(np.stack([v for v, _ in meshes]))
+            for q, name in enumerate(self.names):
+                out[f"ridge {name}"] = pred[:, q]
+        return out
+
+
+def control_entry(
+    name: str,
+    swept: dict[str, np.ndarray],
+    real: dict[str, np.ndarray],
+    truth: np.ndarray,
+    config: SystemEvalConfig,
+) -> dict[str, Any]:
+    """One attribute's row of ``control``: its slider's effect and leakage (``slider_effect``)
+    on the sweep meshes' measures ``swept`` (sweeps * steps,) per name, against the real
+    meshes' ``real`` and their attribute values ``truth`` (T,)."""
+    target = MEASURE_OF.get(name) if MEASURE_OF.get(name) in swept else None
+    if target is None and f"ridge {name}" in swept:
+        target = f"ridge {name}"
+    entry: dict[str, Any] = {"effect_measure": target}
+    if target is None:
+        entry["note"] = (
+            "no independent measure of this attribute without the template's"
+            " correspondence: effect not measured"
+        )
+    else:
+        grid = {k: v.reshape(config.sweeps, config.steps) for k, v in swept.items()}
+        keep = np.isfinite(grid[target]).all(axis=1)
+        for v in grid.values():
+            keep &= np.isfinite(v).all(axis=1)
+        entry["sweeps_measured"] = int(keep.sum())
+        if keep.sum() >= 2:
+            others = {k: v[keep] for k, v in grid.items() if k != target}
+            entry.update(
+                slider_effect(
+                    grid[target][keep], others, real[target], {k: real[k] for k in others}, truth
+                )
+            )
+    entry["sweep_means"] = {
+        k: np.nanmean(v.reshape(config.sweeps, -1), 0).tolist() for k, v in swept.items()
+    }
+    return entry
+
+
+def chamfer_report(
+    samples: Sequence[Mesh],
+    train_meshes: Sequence[Mesh],
+    holdout_meshes: Sequence[Mesh],
+    config: SystemEvalConfig,
+) -> dict[str, Any]:
+    """``nearest_real``: the mean Chamfer distance (mm) from generated meshes to their nearest
+    training mesh, over the same for held-out meshes, and the sampling floor."""
+    ref_clouds = _clouds(train_meshes, config.points, config.seed)
     gen_near = chamfer_nearest(_clouds(samples, config.points, 7), ref_clouds, config.shortlist)
-    hold_clouds = _clouds([(v, faces) for v in real_holdout], config.points, 11)
+    hold_clouds = _clouds(holdout_meshes, config.points, 11)
     hold_near = chamfer_nearest(hold_clouds, ref_clouds, config.shortlist)
-    floor = chamfer_nearest(
-        hold_clouds, _clouds([(v, faces) for v in real_holdout], config.points, 13), 1
-    )
-    report["nearest_real"] = {
+    floor = chamfer_nearest(hold_clouds, _clouds(holdout_meshes, config.points, 13), 1)
+    return {
         "generated_mm": float(np.nanmean(gen_near)),
         "holdout_mm": float(np.mean(hold_near)),
         "ratio": float(np.nanmean(gen_near) / max(np.mean(hold_near), 1e-12)),
@@ -292,13 +349,10 @@ def evaluate_system(
         "metric": f"Chamfer on {config.points} surface points, mean of both directions"
         " (sampling_floor_mm: a held-out mesh against its own second sample)",
     }
-    report["generation_seconds_per_mesh"] = gen_seconds / max(gen_count, 1)
-    report["seconds"] = time.perf_counter() - start
-    return report
 
 
 def evaluate_baseline(
-    checkpoint: str | os.PathLike,
+    checkpoint: str | os.PathLike | CheckpointFile,
     data_dir: str | os.PathLike,
     out_dir: str | os.PathLike | None = None,
     device: str = "cpu",
@@ -317,7 +371,8 @@ def evaluate_baseline(
     if n_samples is not None:  # `evaluate --samples N`: N random meshes and N codes per sweep
         config = SystemEvalConfig(**{**asdict(config), "samples": n_samples, "sweeps": n_samples})
     model = load_baseline(checkpoint, device)
-    report = {"checkpoint": str(checkpoint), "data": str(data_dir)}
+    path = checkpoint.path if isinstance(checkpoint, CheckpointFile) else checkpoint
+    report = {"checkpoint": str(path), "data": str(data_dir)}
     report.update(evaluate_system(model, load_dataset(data_dir), config))
     if out_dir is not None:
         from rank3dgan.atomic import atomic_path

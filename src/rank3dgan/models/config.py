@@ -1,4 +1,5 @@
-"""Network configurations (frozen dataclasses) and the model presets (DESIGN.md §4, §5).
+"""Network configurations (frozen dataclasses); a training configuration builds its
+:class:`ModelConfig` with :func:`model_config` (:mod:`rank3dgan.trained.config`).
 
 Each field carries a docstring right below it (the CLI can read them for ``--help``).
 """
@@ -41,7 +42,7 @@ class GeneratorConfig:
     under per-mesh chart normalisation; the critic then sees them as extra input channels."""
     zero_mean: bool = True
     """End with the zero-mean layer (reference). Off when real charts keep their per-mesh
-    offsets, as under dataset-level normalisation (DESIGN.md §4)."""
+    offsets, as under dataset-level normalisation (docs/architecture.md)."""
 
     output: str = "charts"
     """What G makes: "charts" (the reference's convolutional chart generator) or "basis"
@@ -193,38 +194,3 @@ def model_config(
         generator=GeneratorConfig(widths=generator_widths, **shared, **g_opts),
         critic=CriticConfig(widths=critic_widths, **shared, **d_opts),
     )
-
-
-MODEL_PRESETS: dict[str, ModelConfig] = {
-    # Reference human model: 16 charts at 64^2; G ~45.6 M, D ~80.1 M parameters.
-    "paper-body64": model_config(16, 64, 1, (1536, 768, 384, 192, 96), (96, 192, 384, 768, 1536)),
-    # Reference face model: one disk chart at 128^2, no landmark layer.
-    "paper-face128": model_config(
-        1,
-        128,
-        1,
-        (1536, 768, 384, 192, 96, 48),
-        (48, 96, 192, 384, 768, 1536),
-        chart_kind="disk",
-        landmark_start_epoch=None,
-    ),
-    # CPU prototype (notes/cpu-feasibility.md): lite body, 20 charts at 32^2, one conv per
-    # block, orbit mean; G ~0.92 M, D ~1.44 M parameters.
-    "cpu-body": model_config(
-        20,
-        32,
-        1,
-        (256, 128, 64, 32),
-        (32, 64, 128, 256),
-        base_convs=0,
-        convs_per_block=1,
-        top_convs=0,
-        projection="mean",
-        landmark_start_epoch=None,
-    ),
-    # Tests: 3 charts at 8^2, a few thousand parameters.
-    "tiny": model_config(
-        3, 8, 2, (16, 8), (8, 16), latent_dim=8, convs_per_block=1, landmark_start_epoch=0
-    ),
-}
-"""Named model configurations; training presets pick one of these and override fields."""

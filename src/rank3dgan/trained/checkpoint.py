@@ -5,11 +5,19 @@ A checkpoint is a dict of tensors, numbers, strings, lists and dicts only, writt
 everything generation needs: G (EMA), E, D, the chart structure, the template (which rebuilds
 W and L), the normalisation statistics, the attribute names, the chart size and both configs.
 :func:`rank3dgan.trained.load_checkpoint` turns one into a :class:`~rank3dgan.trained.TrainedModel`.
+
+:func:`open_checkpoint` is the one place a checkpoint file is read, of either format (this one
+or a baseline's): its bytes once, their SHA-256 when asked, and ``torch.load`` of those bytes.
+The loaders take its :class:`CheckpointFile` wherever they take a path, so a caller that must
+look at the format first (``rank3dgan.baselines.load_system``) reads the file only once.
 """
 
 from __future__ import annotations
 
+import hashlib
+import io
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -39,23 +47,78 @@ def save_checkpoint(state: dict[str, Any], path: str | os.PathLike) -> Path:
     return path
 
 
-def read_checkpoint(path: str | os.PathLike, device: str | torch.device = "cpu") -> dict:
-    """Load a checkpoint dict (``weights_only=True``: no pickled code runs).
+@dataclass(frozen=True)
+class CheckpointFile:
+    """A checkpoint file read once (:func:`open_checkpoint`)."""
+
+    path: Path
+    """The file read (a run directory resolved to its ``checkpoint-last.pt``)."""
+    state: dict[str, Any]
+    """What ``torch.load`` made of its bytes: a dict of either format."""
+    sha256: str | None = None
+    """Hex SHA-256 of those bytes (None unless asked for)."""
+
+    @property
+    def format(self) -> str | None:
+        """The ``format`` field: ``rank3dgan-checkpoint``, ``rank3dgan-baseline`` or None."""
+        return self.state.get("format")
+
+
+def open_checkpoint(
+    path: str | os.PathLike | CheckpointFile,
+    device: str | torch.device = "cpu",
+    digest: bool = False,
+) -> CheckpointFile:
+    """Read a checkpoint file of any format once: its bytes, ``torch.load`` of them
+    (``weights_only=True``: no pickled code runs) and, with ``digest``, their SHA-256.
+
+    A :class:`CheckpointFile` is returned as it is, so every loader accepts one; asking the
+    digest of one read without it is an error, since hashing would read the file again.
+
+    Raises:
+        TrainingError: the file is missing, unreadable or not a dict.
+    """
+    if isinstance(path, CheckpointFile):
+        if digest and path.sha256 is None:
+            raise TrainingError(f"{path.path}: opened without its SHA-256; open it with digest")
+        return path
+    path = checkpoint_file(path)
+    if not path.is_file():
+        raise TrainingError(
+            f"{path}: no checkpoint there (train with `rank3dgan train` or"
+            " `rank3dgan baseline train` first)"
+        )
+    try:
+        data = path.read_bytes()
+        state = torch.load(io.BytesIO(data), map_location=device, weights_only=True)
+    except Exception as exc:  # torch raises several types for truncated / foreign files
+        raise TrainingError(f"{path}: unreadable checkpoint ({exc})") from None
+    if not isinstance(state, dict):
+        raise TrainingError(f"{path}: not a {FORMAT} file")
+    sha256 = hashlib.sha256(data).hexdigest() if digest else None
+    return CheckpointFile(path=path, state=state, sha256=sha256)
+
+
+def read_checkpoint(
+    path: str | os.PathLike | CheckpointFile, device: str | torch.device = "cpu"
+) -> dict:
+    """Load a Rank3DGAN checkpoint dict (``weights_only=True``: no pickled code runs).
+
+    Args:
+        path: a checkpoint file, a run directory, or a :class:`CheckpointFile` already read.
+        device: where the tensors are loaded (a :class:`CheckpointFile` keeps its own).
 
     Raises:
         TrainingError: the file is missing, unreadable or not a rank3dgan checkpoint.
     """
-    path = checkpoint_file(path)
-    if not path.is_file():
-        raise TrainingError(f"{path}: no checkpoint there (train with `rank3dgan train` first)")
-    try:
-        state = torch.load(path, map_location=device, weights_only=True)
-    except Exception as exc:  # torch raises several types for truncated / foreign files
-        raise TrainingError(f"{path}: unreadable checkpoint ({exc})") from None
-    if not isinstance(state, dict) or state.get("format") != FORMAT:
-        raise TrainingError(f"{path}: not a {FORMAT} file")
+    opened = open_checkpoint(path, device)
+    state = opened.state
+    if state.get("format") != FORMAT:
+        raise TrainingError(f"{opened.path}: not a {FORMAT} file")
     if state.get("version") != VERSION:
-        raise TrainingError(f"{path}: checkpoint version {state.get('version')}, need {VERSION}")
+        raise TrainingError(
+            f"{opened.path}: checkpoint version {state.get('version')}, need {VERSION}"
+        )
     return state
 
 

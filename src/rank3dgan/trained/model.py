@@ -25,7 +25,7 @@ from rank3dgan.models.config import ModelConfig
 from rank3dgan.models.latent_start import LatentStart
 from rank3dgan.models.latents import draw_latents
 from rank3dgan.trained.calibration import SliderCalibration
-from rank3dgan.trained.checkpoint import read_checkpoint
+from rank3dgan.trained.checkpoint import CheckpointFile, read_checkpoint
 from rank3dgan.trained.config import (
     TrainConfig,
     TrainingError,
@@ -122,7 +122,7 @@ class TrainedModel:
     the vertices (GAN inversion from E's estimate; 0 keeps E's answer)."""
     scorer: AttributeScorer | None = None
     """Linear rankers of real meshes with the training data's score quantiles (None in
-    checkpoints from before the editing issue): with a quantile calibration, r* is a mesh's
+    checkpoints made before scorers existed): with a quantile calibration, r* is a mesh's
     position on the real data's scale (:mod:`rank3dgan.trained.editing`)."""
 
     @property
@@ -252,9 +252,13 @@ class TrainedModel:
 
 
 def load_checkpoint(
-    path: str | os.PathLike, device: str | torch.device = "cpu", calibrated: bool = True
+    path: str | os.PathLike | CheckpointFile,
+    device: str | torch.device = "cpu",
+    calibrated: bool = True,
 ) -> TrainedModel:
-    """Load ``RUN/checkpoint-last.pt`` (or any checkpoint) into a :class:`TrainedModel`.
+    """Load ``RUN/checkpoint-last.pt`` (or any checkpoint, or a
+    :class:`~rank3dgan.trained.checkpoint.CheckpointFile` already read) into a
+    :class:`TrainedModel`.
 
     ``calibrated=False`` ignores a stored slider calibration (r goes to G as it is).
 

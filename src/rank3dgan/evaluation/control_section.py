@@ -182,6 +182,12 @@ def control_report(
         if target not in measured:
             target = f"ridge {name}" if f"ridge {name}" in measured else None
         entry["effect_measure"] = target
+        if target is None:
+            entry["effect_note"] = (
+                f"{name} has no measure: the dataset holds no ground truth for it (an attribute "
+                "made from people's answers) and no geometric measure is tied to it; judge its "
+                "slider on a quantity you know (benchmarks/labels.py sliders)"
+            )
         entry["effect_trusted"] = target is not None and (
             not target.startswith("ridge") or entry["ridge_trusted"]
         )

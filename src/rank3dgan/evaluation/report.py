@@ -193,6 +193,9 @@ def _target_lines(clean: dict) -> list[str]:
         if isinstance(row["target"], bool):
             target = _fmt(row["target"])  # a yes/no target (the sweep's ends inside the data)
         lines.append(f"| {key} | {_fmt(row['value'])} | {target} | {_fmt(row['met'])} |")
+    notes = [e["effect_note"] for e in (clean.get("control") or {}).values()
+             if isinstance(e, dict) and e.get("effect_note")]  # fmt: skip
+    lines += ["", *(f"- {note}" for note in notes)] if notes else []
     if clean.get("secondary"):
         lines += ["", "Secondary rows (not evidence of control on their own):", "",
                   "| metric | value | target | met |", "|---|---|---|---|"]  # fmt: skip

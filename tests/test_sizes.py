@@ -26,8 +26,6 @@ ALLOWED: dict[str, int] = {
     "baselines/voxel.py::train_voxel": 101,
     "data/prepare.py::prepare_dataset": 145,
     "evaluation/fcn.py::train_fcn": 113,
-    "labels/add_pairs.py::add_answer_pairs": 159,
-    "trained/config.py::TrainConfig.__post_init__": 105,
 }
 """Functions or modules (key: the path alone) allowed past the limit, at most this long."""
 

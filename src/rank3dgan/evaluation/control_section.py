@@ -125,6 +125,14 @@ def estimator_report(
     return out
 
 
+NO_MEASURE = (
+    "{name} has no measure: the dataset holds no ground truth for it (an attribute made from "
+    "people's answers) and no geometric measure is tied to it; judge its slider on a quantity "
+    "you know (benchmarks/labels.py sliders)"
+)
+"""The report's note on an attribute without an effect row."""
+
+
 def control_report(
     model: Any,
     ds: Any,
@@ -183,11 +191,7 @@ def control_report(
             target = f"ridge {name}" if f"ridge {name}" in measured else None
         entry["effect_measure"] = target
         if target is None:
-            entry["effect_note"] = (
-                f"{name} has no measure: the dataset holds no ground truth for it (an attribute "
-                "made from people's answers) and no geometric measure is tied to it; judge its "
-                "slider on a quantity you know (benchmarks/labels.py sliders)"
-            )
+            entry["effect_note"] = NO_MEASURE.format(name=name)
         entry["effect_trusted"] = target is not None and (
             not target.startswith("ridge") or entry["ridge_trusted"]
         )

@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from rank3dgan.data.dataset import DatasetWriter, file_sha256, load_dataset
+from rank3dgan.data.dataset import Dataset, DatasetWriter, file_sha256, load_dataset
 from rank3dgan.data.errors import DatasetError
 from rank3dgan.data.pairs import HOLDOUT, TRAIN, Pairs
 from rank3dgan.labels.aggregate import aggregate_answers
-from rank3dgan.labels.answers import AnswersError, read_answers
+from rank3dgan.labels.answers import Answers, AnswersError, read_answers
 
 
 @dataclass(frozen=True)
@@ -89,6 +89,59 @@ def add_answer_pairs(
         DatasetError: a malformed answers file (its row named), an attribute of that name
             already there, or answers that give no pair to train on. Nothing is written then.
     """
+    ds, answers = _read_inputs(data, answers_path, attribute, replace)
+    agg = aggregate_answers(answers)
+    split = ds.mesh_split
+    across_pair = split[agg.i] != split[agg.j]
+    keep = (agg.label >= 0) & ~across_pair
+    if not (keep & (split[agg.i] == TRAIN)).any():
+        raise DatasetError(
+            f"{answers_path}: its {len(answers)} answers give no ordered pair of two training "
+            "meshes to train on; nothing was written"
+        )
+    new = Pairs(
+        i=agg.i[keep],
+        j=agg.j[keep],
+        labels=agg.label[keep][:, None],
+        split=split[agg.i[keep]].astype(np.uint8),
+        flipped=np.zeros((int(keep.sum()), 1), bool),
+    )
+    names, units, attrs, pairs = _with_attribute(ds, attribute, new)
+    report = AddedPairs(
+        path=ds.path,
+        attribute=attribute,
+        answers=len(answers),
+        train=int((new.split == TRAIN).sum()),
+        holdout=int((new.split == HOLDOUT).sum()),
+        unordered=int((agg.label < 0).sum()),
+        across=_unused_across(answers, agg.i[across_pair], agg.j[across_pair], split),
+        reliability=agg.reliability,
+    )
+    meta = {k: v for k, v in ds.meta.items() if k not in ("files", "content_hash")}
+    n_train = int((pairs.split == TRAIN).sum())
+    meta["attribute_names"], meta["attribute_units"] = names, units
+    meta["counts"] = {
+        **meta["counts"],
+        "pairs": len(pairs),
+        "pairs_train": n_train,
+        "pairs_holdout": len(pairs) - n_train,
+        "labels_flipped": int(pairs.flipped.sum()),
+    }
+    labelled = {k: v for k, v in meta.get("labelled", {}).items() if k != attribute}
+    meta["labelled"] = {**labelled, attribute: _provenance(report, answers, Path(answers_path))}
+    with DatasetWriter(ds.path, overwrite=True) as writer:
+        writer.link_verts(ds.path / "verts.npy")
+        writer.commit(
+            ds.template_verts, ds.faces, attrs, ds.params, pairs, ds.mesh_split,
+            ds.part_labels, meta,
+        )  # fmt: skip
+    return report
+
+
+def _read_inputs(
+    data: str | os.PathLike, answers_path: str | os.PathLike, attribute: str, replace: bool
+) -> tuple[Dataset, Answers]:
+    """The dataset and its live answers, every refusal made before anything is written."""
     if not _is_word(attribute):
         raise DatasetError(f"attribute name {attribute!r} must be a word (letters, digits, _, -)")
     ds = load_dataset(data)
@@ -103,131 +156,83 @@ def add_answer_pairs(
         )
     if len(answers) == 0:
         raise DatasetError(f"{answers_path}: no answers (after undos); nothing was written")
-    names = list(ds.attribute_names)
-    if attribute in names and not replace:
+    if attribute in ds.attribute_names and not replace:
         raise DatasetError(
             f"{ds.path}: already ranks {attribute!r}; pass --replace to re-make its pairs from "
             "these answers, or choose another --attribute"
         )
+    return ds, answers
 
-    agg = aggregate_answers(answers)
-    split = ds.mesh_split
-    side_i, side_j = split[agg.i], split[agg.j]
-    across_pair = side_i != side_j
-    ordered = agg.label >= 0
-    across = []
-    if across_pair.any():
-        crossing = {
-            (int(i), int(j)) for i, j in zip(agg.i[across_pair], agg.j[across_pair], strict=True)
-        }
-        for k in range(len(answers)):
-            key = (
-                int(min(answers.left[k], answers.right[k])),
-                int(max(answers.left[k], answers.right[k])),
+
+def _unused_across(
+    answers: Answers, cross_i: np.ndarray, cross_j: np.ndarray, split: np.ndarray
+) -> list[str]:
+    """One line per answer whose pair (among the (C,) pairs cross_i < cross_j) crosses the
+    mesh split."""
+    crossing = {(int(i), int(j)) for i, j in zip(cross_i, cross_j, strict=True)}
+    side = {TRAIN: "train", HOLDOUT: "held out"}
+    lines = []
+    for k in range(len(answers)):
+        a, b = int(answers.left[k]), int(answers.right[k])
+        if (min(a, b), max(a, b)) in crossing:
+            lines.append(
+                f"row {answers.row[k]}: meshes {a} and {b} ({side[int(split[a])]} / "
+                f"{side[int(split[b])]})"
             )
-            if key in crossing:
-                across.append(
-                    f"row {answers.row[k]}: meshes {answers.left[k]} and {answers.right[k]} "
-                    f"({'train' if split[answers.left[k]] == TRAIN else 'held out'} / "
-                    f"{'train' if split[answers.right[k]] == TRAIN else 'held out'})"
-                )
-    keep = ordered & ~across_pair
-    if not (keep & (side_i == TRAIN)).any():
-        raise DatasetError(
-            f"{answers_path}: its {len(answers)} answers give no ordered pair of two training "
-            "meshes to train on; nothing was written"
-        )
+    return lines
 
-    # Old pairs: drop the attribute's column if it is being replaced, and rows left empty.
-    old = ds.pairs
-    labels = old.labels.astype(np.int8)
-    flipped = old.flipped.astype(bool)
-    attrs = ds.attributes.astype(np.float32)
+
+def _with_attribute(
+    ds: Dataset, attribute: str, new: Pairs
+) -> tuple[list[str], list[str], np.ndarray, Pairs]:
+    """The dataset's attribute names, units, (N, A) attributes and pairs with `attribute` last
+    (its old column dropped if it was there, and the pairs that compared nothing else) and
+    the `new` (Q, 1) pairs added; training pairs first, as `prepare` writes them."""
+    names = list(ds.attribute_names)
     units = list(ds.meta.get("attribute_units", [""] * len(names)))
+    old = ds.pairs
+    labels, flipped = old.labels.astype(np.int8), old.flipped.astype(bool)
+    attrs = ds.attributes.astype(np.float32)
     if attribute in names:
         col = names.index(attribute)
         labels, flipped = np.delete(labels, col, 1), np.delete(flipped, col, 1)
         attrs = np.delete(attrs, col, 1)
         del names[col], units[col]
-    rows = (labels >= 0).any(axis=1) if labels.shape[1] else np.zeros(len(old), bool)
-    order = np.argsort(np.where(old.split[rows] == TRAIN, 0, 1), kind="stable")
-    idx = np.flatnonzero(rows)[order]
-
-    new_split = split[agg.i[keep]].astype(np.uint8)
-    new_order = np.argsort(new_split, kind="stable")
-    ni, nj = agg.i[keep][new_order], agg.j[keep][new_order]
-    ns, nl = new_split[new_order], agg.label[keep][new_order]
-    a_old = labels.shape[1]
+    kept = np.flatnonzero((labels >= 0).any(axis=1)) if labels.shape[1] else np.zeros(0, int)
+    width = labels.shape[1]
     pairs = Pairs(
-        i=np.r_[old.i[idx], ni].astype(np.int64),
-        j=np.r_[old.j[idx], nj].astype(np.int64),
+        i=np.r_[old.i[kept], new.i].astype(np.int64),
+        j=np.r_[old.j[kept], new.j].astype(np.int64),
         labels=np.block(
             [
-                [labels[idx], np.full((len(idx), 1), -1, np.int8)],
-                [np.full((len(ni), a_old), -1, np.int8), nl[:, None]],
+                [labels[kept], np.full((len(kept), 1), -1, np.int8)],
+                [np.full((len(new), width), -1, np.int8), new.labels],
             ]
         ).astype(np.int8),
-        split=np.r_[old.split[idx], ns].astype(np.uint8),
-        flipped=np.block(
-            [[flipped[idx], np.zeros((len(idx), 1), bool)], [np.zeros((len(ni), a_old + 1), bool)]]
-        ),
-    )
-    # Training pairs first, as `prepare` writes them.
+        split=np.r_[old.split[kept], new.split].astype(np.uint8),
+        flipped=np.block([[flipped[kept], np.zeros((len(kept), 1), bool)],
+                          [np.zeros((len(new), width), bool), new.flipped]]),
+    )  # fmt: skip
     first = np.argsort(pairs.split, kind="stable")
     pairs = Pairs(*(getattr(pairs, f)[first] for f in ("i", "j", "labels", "split", "flipped")))
-    names.append(attribute)
-    units.append("")
     attrs = np.concatenate([attrs, np.full((len(ds), 1), np.nan, np.float32)], axis=1)
+    return [*names, attribute], [*units, ""], attrs, pairs
 
-    meta = {k: v for k, v in ds.meta.items() if k not in ("files", "content_hash")}
-    n_train = int((pairs.split == TRAIN).sum())
-    meta["attribute_names"] = names
-    meta["attribute_units"] = units
-    meta["counts"] = {
-        **meta["counts"],
-        "pairs": len(pairs),
-        "pairs_train": n_train,
-        "pairs_holdout": len(pairs) - n_train,
-        "labels_flipped": int(pairs.flipped.sum()),
+
+def _provenance(report: AddedPairs, answers: Answers, path: Path) -> dict:
+    """What dataset.json records under ``labelled`` for the attribute."""
+    return {
+        "answers_file": str(path.resolve()),
+        "answers_sha256": file_sha256(path),
+        "answers": len(answers),
+        "answers_undone": answers.undone,
+        "answer_counts": answers.counts,
+        "pairs_train": report.train,
+        "pairs_holdout": report.holdout,
+        "pairs_unordered": report.unordered,
+        "answers_across_split": len(report.across),
+        "aggregation": "choix Bradley-Terry (ilsr_pairwise_dense, alpha 0.01), labellers "
+        "weighted by leave-one-out reliability",
+        "reliability": {k: round(float(v), 4) for k, v in report.reliability.items()},
+        "added_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     }
-    answers_file = Path(answers_path)
-    meta.setdefault("labelled", {})
-    meta["labelled"] = {
-        **{k: v for k, v in meta["labelled"].items() if k != attribute},
-        attribute: {
-            "answers_file": str(answers_file.resolve()),
-            "answers_sha256": file_sha256(answers_file),
-            "answers": len(answers),
-            "answers_undone": answers.undone,
-            "answer_counts": answers.counts,
-            "pairs_train": int((ns == TRAIN).sum()),
-            "pairs_holdout": int((ns == HOLDOUT).sum()),
-            "pairs_unordered": int((~ordered).sum()),
-            "answers_across_split": len(across),
-            "aggregation": "choix Bradley-Terry (ilsr_pairwise_dense, alpha 0.01), labellers "
-            "weighted by leave-one-out reliability",
-            "reliability": agree_round(agg.reliability),
-            "added_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        },
-    }
-    with DatasetWriter(ds.path, overwrite=True) as writer:
-        writer.link_verts(ds.path / "verts.npy")
-        writer.commit(
-            ds.template_verts, ds.faces, attrs, ds.params, pairs, ds.mesh_split,
-            ds.part_labels, meta,
-        )  # fmt: skip
-    return AddedPairs(
-        path=ds.path,
-        attribute=attribute,
-        answers=len(answers),
-        train=int((ns == TRAIN).sum()),
-        holdout=int((ns == HOLDOUT).sum()),
-        unordered=int((~ordered).sum()),
-        across=across,
-        reliability=agg.reliability,
-    )
-
-
-def agree_round(reliability: dict[str, float]) -> dict[str, float]:
-    """Reliabilities rounded for dataset.json."""
-    return {k: round(float(v), 4) for k, v in reliability.items()}

@@ -1,26 +1,27 @@
 """Round trip of the built-in anny body templates through their shipped chart structures.
 
-Own flattening, bilinear lift, tau blend, exact cone vertices (no cone smoothing), as in
-notes/roundtrip.md. Prints one JSON object: per source, the rigidity rank and per (n, tau power)
-the error in mm, the flips above the density threshold and the uncovered vertices.
+Own flattening, bilinear lift, tau blend, exact cone vertices (no cone smoothing). Prints one
+JSON object: per source, the rigidity rank and per (n, tau power) the error in mm, the flips
+above the density threshold and the uncovered vertices.
 
     python benchmarks/anny_roundtrip.py --sources anny-body anny-body-lite --sizes 32 64 128
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 
 import numpy as np
 
-from rank3dgan.charts.multichart import build_chart_operators
-from rank3dgan.charts.roundtrip import COVERAGE_DENSITY
-from rank3dgan.data import get_source
+from common import make_parser
 
 
 def measure(source: str, sizes: list[int], powers: list[float], solver: str) -> dict:
     """Round-trip numbers of one source's template for every grid size and tau power."""
+    from rank3dgan.charts.multichart import build_chart_operators
+    from rank3dgan.charts.roundtrip import COVERAGE_DENSITY
+    from rank3dgan.data import get_source
+
     t = get_source(source).template()
     rank, full = t.structure.rigidity_rank(t.verts)
     out = {"n_verts": len(t.verts), "n_charts": t.structure.n_charts, "rigidity_rank": [rank, full]}
@@ -40,7 +41,7 @@ def measure(source: str, sizes: list[int], powers: list[float], solver: str) -> 
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = make_parser(__doc__)
     parser.add_argument("--sources", nargs="+", default=["anny-body", "anny-body-lite"])
     parser.add_argument("--sizes", nargs="+", type=int, default=[32, 64, 128])
     parser.add_argument("--tau-powers", nargs="+", type=float, default=[2.0, 3.0])

@@ -1,4 +1,4 @@
-"""The raised-arms table (arms issue): one JSON row per checkpoint in results/arms.jsonl.
+"""The raised-arms table: one JSON row per checkpoint in results/arms.jsonl.
 
 Per system, on anny-arms (lite): COV / 1-NNA and the nearest-real ratio of 300 random samples
 against 300 held-out meshes (per-vertex), and for the raised-arms sweep (64 codes x 7 values of
@@ -13,16 +13,26 @@ real slope, and the per-vertex nearest-real ratio of the sweep meshes and of the
 
 from __future__ import annotations
 
-import argparse
 import json
 
-from diversity import RESULTS, row
+from common import (
+    RESULTS,
+    add_data,
+    add_rows,
+    add_systems,
+    append_row,
+    make_parser,
+    read_rows,
+    table_head,
+    table_row,
+)
+from diversity import row
 
 FILE = RESULTS / "arms.jsonl"
 
 
 def summary(result: dict) -> dict:
-    """The arms issue's figures of one ``diversity.row`` result."""
+    """The raised-arms figures of one ``diversity.row`` result."""
     g, real = result["distribution"]["generated"], result["distribution"]["real"]
     c = result["control"]["raised_arms"]
     effect = c["effect_sd"]
@@ -49,10 +59,10 @@ def table(rows: list[dict]) -> str:
             "angle effect SD",
             "ends inside", "arm-length slope (real)", "height leak (real)", "sweep nearest ×",
             "ends nearest ×"]  # fmt: skip
-    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    out = table_head(head)
     for r in rows:
         s = r["summary"]
-        out.append("| " + " | ".join([
+        out.append(table_row([
             r.get("label", ""), r["system"], str(r["step"]), str(s.get("sweeps") or 16),
             f"{s['cov']:.2f}",
             f"{s['one_nna']:.2f}", f"{s['random_nearest_ratio']:.2f}", f"{s['effect_sd']:+.2f}",
@@ -60,7 +70,7 @@ def table(rows: list[dict]) -> str:
             f"{s['arm_length_slope']:+.2f} ({s['arm_length_real_slope']:+.2f})",
             f"{s['height_leakage']:.2f} ({s['height_real_slope']:.2f})",
             f"{s['sweep_nearest_ratio']:.2f}", f"{s['ends_nearest_ratio']:.2f}",
-        ]) + " |")  # fmt: skip
+        ]))  # fmt: skip
     if rows:  # the ceiling: 300 other real meshes against the same held-out ones
         real = rows[0]["distribution"]["real"]
         slope = rows[0]["summary"]["arm_length_real_slope"]
@@ -70,32 +80,27 @@ def table(rows: list[dict]) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--data", help="anny-arms dataset directory")
-    parser.add_argument("--system", action="append", default=[], metavar="NAME=CKPT")
+    parser = make_parser(__doc__)
+    add_data(parser, help="anny-arms dataset directory")
+    add_systems(parser)
     parser.add_argument("--samples", type=int, default=300)
     parser.add_argument("--sweeps", type=int, default=64,
                         help="codes swept (the arm-length slope varies by 0.1-0.2 between "
                         "sets of 16 codes)")  # fmt: skip
-    parser.add_argument("--label", default="", help="stored with each row (e.g. the recipe)")
-    parser.add_argument("--append", action="store_true", help="append to arms.jsonl")
-    parser.add_argument("--table", action="store_true", help="print arms.jsonl as markdown")
+    add_rows(parser, FILE.name)
     args = parser.parse_args()
     if args.table:
-        rows = [json.loads(x) for x in FILE.read_text().splitlines() if x.strip()]
-        print(table(rows))
+        print(table(read_rows(FILE)))
         return
     from rank3dgan.data import load_dataset
 
     dataset = load_dataset(args.data)
-    for item in args.system:
-        name, _, path = item.partition("=")
+    for name, path in args.system:
         result = row(name, path, dataset, args.samples, control=True, sweeps=args.sweeps)
         result = {"label": args.label, "data": args.data, "summary": summary(result), **result}
         print(json.dumps(result["summary"]), flush=True)
         if args.append:
-            with open(FILE, "a") as f:
-                f.write(json.dumps(result) + "\n")
+            append_row(FILE, result)
 
 
 if __name__ == "__main__":

@@ -1,31 +1,28 @@
 """Benchmark the geometry core: flattening, rasterising, W @ verts, lift, round-trip error.
 
-Prints one JSON object. ``--quick`` runs only the 10k-vertex sphere with 3 timing repeats.
+Prints one JSON object. ``--quick`` runs only the 10k-vertex sphere with 2 timing repeats.
 
     .venv/bin/python benchmarks/charts.py [--quick] [--solver auto|scipy|cholmod]
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
-import platform
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
 
-from rank3dgan.charts.multichart import flatten_structure
-from rank3dgan.charts.roundtrip import roundtrip
-from rank3dgan.charts.structure import ChartStructure
-from rank3dgan.geometry.flatten import MeshFlattener
-from rank3dgan.geometry.operators import apply_lift, apply_sampling, lift_matrix, sampling_matrix
-from rank3dgan.geometry.raster import HAVE_NUMBA, rasterize
+from common import machine, make_parser
+
+if TYPE_CHECKING:
+    from rank3dgan.charts.structure import ChartStructure
 
 
 def test_sphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
-    """Bumpy icosphere stretched 2.5x in x (as in notes/geometry.md)."""
+    """Bumpy icosphere stretched 2.5x in x."""
+    import trimesh
+
     mesh = trimesh.creation.icosphere(subdivisions)
     v = np.asarray(mesh.vertices)
     v = v * (1 + 0.1 * np.sin(3 * v[:, [0]]) * np.cos(2 * v[:, [1]])) * np.array([2.5, 1, 1])
@@ -34,6 +31,10 @@ def test_sphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
 
 def icosahedral_structure(verts: np.ndarray, n_charts: int) -> ChartStructure:
     """12 landmarks at the icosahedron's directions; charts from its faces (rigid)."""
+    import trimesh
+
+    from rank3dgan.charts.structure import ChartStructure
+
     ico = trimesh.creation.icosahedron()
     directions = np.asarray(ico.vertices)
     unit = verts / np.linalg.norm(verts, axis=1, keepdims=True)
@@ -56,6 +57,7 @@ def timed(fn, repeats: int) -> tuple[float, object]:
 
 def anny_body(n_charts: int) -> tuple[np.ndarray, np.ndarray, ChartStructure]:
     """The built-in 12.4k anny body template with the first ``n_charts`` shipped charts."""
+    from rank3dgan.charts.structure import ChartStructure
     from rank3dgan.data import get_source
 
     template = get_source("anny-body").template()
@@ -64,6 +66,18 @@ def anny_body(n_charts: int) -> tuple[np.ndarray, np.ndarray, ChartStructure]:
 
 
 def bench_mesh(mesh: int | str, n_charts: int, n: int, solver: str, repeats: int) -> dict:
+    """The timings and round-trip figures of one mesh (a sphere's subdivisions or anny-body)."""
+    from rank3dgan.charts.multichart import flatten_structure
+    from rank3dgan.charts.roundtrip import roundtrip
+    from rank3dgan.geometry.flatten import MeshFlattener
+    from rank3dgan.geometry.operators import (
+        apply_lift,
+        apply_sampling,
+        lift_matrix,
+        sampling_matrix,
+    )
+    from rank3dgan.geometry.raster import rasterize
+
     if mesh == "anny-body":
         verts, faces, structure = anny_body(n_charts)
     else:
@@ -116,7 +130,7 @@ def bench_mesh(mesh: int | str, n_charts: int, n: int, solver: str, repeats: int
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = make_parser(__doc__)
     parser.add_argument("--quick", action="store_true", help="10k sphere only, fewer repeats")
     parser.add_argument("--solver", default="auto", choices=("auto", "scipy", "cholmod"))
     parser.add_argument("--size", type=int, default=64)
@@ -124,12 +138,14 @@ def main() -> None:
         "--anny", action="store_true", help="also the 12.4k anny body (16 shipped charts)"
     )
     args = parser.parse_args()
+    from rank3dgan.geometry.raster import HAVE_NUMBA
+
     repeats = 2 if args.quick else 3
     meshes: list[int | str] = [5] if args.quick else [5, 6]
     if args.anny:
         meshes.append("anny-body")
     results = {
-        "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
+        "machine": machine(),
         "numba": HAVE_NUMBA,
         "meshes": [bench_mesh(m, 16, args.size, args.solver, repeats) for m in meshes],
     }

@@ -1,5 +1,5 @@
 """Rank3DGAN next to the paper's comparison systems and the linear anchor, on one set of
-mesh-level measures (issue #12).
+mesh-level measures.
 
     python benchmarks/compare.py --dataset lite --system rank3dgan=models/body-weight-cpu.pt \\
         --system linear=runs/cmp/lite-linear/checkpoint-last.pt ...     # evaluate, keep rows
@@ -11,20 +11,30 @@ the Chamfer nearest-real ratio on 10k surface points, the training time (baselin
 record; Rank3DGAN: the model card's), generation time per mesh and the file size. ``--table``
 writes ``compare.md`` and one interpolation figure per dataset (``compare.png`` for the body
 weight): a row per system, r = -1 ... 1, each system's own z drawn with seed 0 (a z is not
-shared across systems).
+shared across systems). A voxel baseline's row also has its one-piece fraction: the share of
+its random samples, and of as many held-out meshes voxelised on its grid, whose largest
+face-connected part holds >= 90% of the occupied cells.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from pathlib import Path
 
-import numpy as np
-import torch
+from common import (
+    RESULTS,
+    add_systems,
+    append_row,
+    cell,
+    load_fcn,
+    load_system,
+    make_parser,
+    read_rows,
+    table_head,
+    table_row,
+)
 
-RESULTS = Path(__file__).parent / "results"
 ROWS = RESULTS / "compare.jsonl"
 DATASETS = {
     "lite": {"data": "data/lite3000", "attribute": "weight", "title": "anny-body-lite, weight"},
@@ -47,12 +57,11 @@ CARD_MINUTES = {  # models/README.md, "time" rows (one shared CPU thread), round
 }
 
 
-def load_system(path: str):  # noqa: ANN201
+def system_record(path: str):  # noqa: ANN201
     """(model, kind, training minutes or None) of a Rank3DGAN or baseline checkpoint."""
     from rank3dgan.baselines import BaselineModel
-    from rank3dgan.baselines import load_system as load_either
 
-    model = load_either(path)  # one read of the file, either format
+    model = load_system(path)  # one read of the file, either format
     if isinstance(model, BaselineModel):
         seconds = model.record.get("train_seconds", model.record.get("fit_seconds"))
         return model, model.kind, None if seconds is None else seconds / 60
@@ -68,12 +77,11 @@ def card_mean_fid(path: str) -> float | None:
 
 def evaluate_row(dataset_key: str, name: str, path: str, quick: bool, fcn: str | None) -> dict:
     from rank3dgan.data import load_dataset
-    from rank3dgan.evaluation.fcn import load_fcn
     from rank3dgan.evaluation.sample_distribution import distribution_report
     from rank3dgan.evaluation.systems import SystemEvalConfig, evaluate_system
 
     spec = DATASETS[dataset_key]
-    model, kind, minutes = load_system(path)
+    model, kind, minutes = system_record(path)
     config = (
         SystemEvalConfig(sweeps=4, samples=4, reference=40, holdout=4)
         if quick
@@ -85,7 +93,7 @@ def evaluate_row(dataset_key: str, name: str, path: str, quick: bool, fcn: str |
     entry = report["control"].get(spec["attribute"], {})
     # COV / MMD / 1-NNA and, through the template's W, mean-FID of one set of random samples
     # (per-vertex for template-topology systems, Chamfer otherwise), with the real ceiling.
-    net = load_fcn(fcn) if fcn else None
+    net = load_fcn(fcn)
     distribution = distribution_report(model, dataset, samples=40 if quick else 300, fcn=net)
     pieces = voxel_pieces(model, dataset, 40 if quick else 300) if kind == "voxel" else None
     return {
@@ -116,17 +124,9 @@ def evaluate_row(dataset_key: str, name: str, path: str, quick: bool, fcn: str |
 
 
 def latest_rows() -> list[dict]:
-    rows: dict[tuple[str, str], dict] = {}
-    if ROWS.exists():
-        for line in ROWS.read_text().splitlines():
-            if line.strip():
-                row = json.loads(line)
-                rows[(row["dataset"], row["system"])] = row
+    """The latest row of each (dataset, system) in compare.jsonl, in the order they first came."""
+    rows = {(row["dataset"], row["system"]): row for row in read_rows(ROWS)}
     return list(rows.values())
-
-
-def _fmt(x, spec: str = ".2f") -> str:  # noqa: ANN001
-    return "–" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, spec)
 
 
 LEAKS = {"lite": ("height", "width", "depth"), "arms": ("height", "arm_length", "volume"),
@@ -137,6 +137,8 @@ def real_slopes(key: str, count: int = 200) -> dict[str, float]:
     """How far each measure moves per SD of the attribute's measure over real training meshes,
     taken along the ground-truth attribute (``slider_effect``'s ``real_slope``): the leakage a
     perfect slider would show."""
+    import numpy as np
+
     from rank3dgan.data import load_dataset
     from rank3dgan.evaluation.measures import MEASURE_OF, slider_effect
     from rank3dgan.evaluation.shapes import calibrate_neck_ratio, shape_measures
@@ -169,7 +171,10 @@ def real_slopes(key: str, count: int = 200) -> dict[str, float]:
 def voxel_pieces(model, dataset, count: int) -> dict:
     """One-piece fractions (largest face-connected part >= 90% of the occupied cells) of a
     voxel baseline's random samples (seed 0, r uniform) and of as many held-out real meshes
-    voxelised on its grid (``benchmarks/voxel_pieces.py`` prints the same)."""
+    voxelised on its grid."""
+    import numpy as np
+    import torch
+
     from rank3dgan.baselines.voxel import voxelize_all
     from rank3dgan.evaluation.pieces import largest_part_share, one_piece_fraction
 
@@ -195,21 +200,21 @@ def table(rows: list[dict], slopes: dict[str, dict[str, float]] | None = None) -
         head += ["nearest real × (Chamfer mm)", "distance", "COV", "MMD mm", "1-NNA"]
         head += ["nearest held-out × (mm)", "mean-FID", "one piece", "train min", "ms / mesh"]
         head += ["MB"]
-        out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        out += table_head(head)
         ceilings: dict[str, dict] = {}
         for r in mine:
             near = r["nearest_real"]
-            cells = [r["system"], _fmt(r["effect_sd"], "+.2f"), r["effect_measure"] or "–"]
-            cells += [_fmt(r["leakage"].get(x)) for x in leaks]
+            cells = [r["system"], cell(r["effect_sd"], "+.2f"), r["effect_measure"] or "–"]
+            cells += [cell(r["leakage"].get(x)) for x in leaks]
             cells += [
-                f"{_fmt(near['ratio'])} ({near['generated_mm']:.1f} / {near['holdout_mm']:.1f})"
+                f"{cell(near['ratio'])} ({near['generated_mm']:.1f} / {near['holdout_mm']:.1f})"
             ]
             cells += distribution_cells(r.get("distribution"), "generated")
             pieces = r.get("pieces") or {}
-            cells += [_fmt(r.get("mean_fid"), ".3f"), _fmt(pieces.get("generated"), ".2f")]
-            cells += [_fmt(r["train_minutes"], ".1f")]
-            cells += [_fmt(r["generation_ms_per_mesh"], ".1f"), _fmt(r["size_mb"], ".1f")]
-            out.append("| " + " | ".join(cells) + " |")
+            cells += [cell(r.get("mean_fid"), ".3f"), cell(pieces.get("generated"), ".2f")]
+            cells += [cell(r["train_minutes"], ".1f")]
+            cells += [cell(r["generation_ms_per_mesh"], ".1f"), cell(r["size_mb"], ".1f")]
+            out.append(table_row(cells))
             if r.get("distribution"):
                 ceilings.setdefault(r["distribution"]["distance"], r)
         for distance, r in sorted(ceilings.items()):
@@ -217,18 +222,18 @@ def table(rows: list[dict], slopes: dict[str, dict[str, float]] | None = None) -
             cells = [f"real vs real ({distance})", "", "", *[""] * len(leaks), ""]
             cells += distribution_cells(d, "real")
             real_pieces = next((x["pieces"]["real"] for x in mine if x.get("pieces")), None)
-            pieces = _fmt(real_pieces, ".2f") if distance != "per-vertex" else ""
-            cells += [_fmt((d.get("mean_fid") or {}).get("real"), ".3f"), pieces, "", "", ""]
-            out.append("| " + " | ".join(cells) + " |")
+            pieces = cell(real_pieces, ".2f") if distance != "per-vertex" else ""
+            cells += [cell((d.get("mean_fid") or {}).get("real"), ".3f"), pieces, "", "", ""]
+            out.append(table_row(cells))
         slope = (slopes or {}).get(key)
         if slope:
             cells = [
                 "real meshes (slope)",
                 "",
                 "",
-                *[_fmt(abs(slope.get(x, np.nan))) for x in leaks],
+                *[cell(abs(slope.get(x, float("nan")))) for x in leaks],
             ]
-            out.append("| " + " | ".join(cells + [""] * 12) + " |")
+            out.append(table_row(cells + [""] * 12))
         out.append("")
     return "\n".join(out)
 
@@ -241,15 +246,17 @@ def distribution_cells(d: dict | None, which: str) -> list[str]:
     ratio = g["nearest_mm"] / max(real["nearest_mm"], 1e-12)
     return [
         d["distance"],
-        _fmt(g["cov"]),
-        _fmt(g["mmd_mm"], ".1f"),
-        _fmt(g["one_nna"]),
-        f"{_fmt(ratio)} ({g['nearest_mm']:.1f})",
+        cell(g["cov"]),
+        cell(g["mmd_mm"], ".1f"),
+        cell(g["one_nna"]),
+        f"{cell(ratio)} ({g['nearest_mm']:.1f})",
     ]
 
 
 def figure(key: str, rows: list[dict]) -> Path | None:
     """One row per system: G(0, r) for r in R_VALUES, one camera and scale for all."""
+    import torch
+
     from rank3dgan.evaluation.systems import as_system
     from rank3dgan.render import render_grid, save_png
 
@@ -261,7 +268,7 @@ def figure(key: str, rows: list[dict]) -> Path | None:
         return None
     meshes, labels = [], []
     for r in mine:
-        model, _, _ = load_system(r["checkpoint"])
+        model = load_system(r["checkpoint"])
         system = as_system(model)
         z = system.sample_latents(1, seed=FIGURE_SEED).expand(len(R_VALUES), -1)
         rr = torch.tensor(R_VALUES)[:, None]
@@ -304,15 +311,15 @@ system's own z drawn with seed 0: a typical sample, not the same z (the systems'
 Voxel on anny-arms has no effect: its bodies are fragments in which no hands can be found.
 The voxel and AtlasNet rows are round two's (their checkpoints are not in this checkout, so
 they have no distribution columns and are left out of the figures); real anny bodies
-voxelised on the voxel baseline's 32³ grid are one piece in 100 of 100 cases
-(`benchmarks/voxel_pieces.py`), so the fragments are the GAN's, not the grid's.
+voxelised on the voxel baseline's 32³ grid are one piece in 100 of 100 cases (the "one piece"
+column's real-vs-real row), so the fragments are the GAN's, not the grid's.
 """
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = make_parser(__doc__)
     parser.add_argument("--dataset", choices=sorted(DATASETS))
-    parser.add_argument("--system", action="append", default=[], metavar="NAME=CHECKPOINT")
+    add_systems(parser)
     parser.add_argument("--quick", action="store_true", help="small sizes (a smoke run)")
     parser.add_argument("--fcn", help="chart FCN of the dataset (`rank3dgan train-fcn`), for "
                         "mean-FID of template-topology systems")  # fmt: skip
@@ -320,13 +327,15 @@ def main() -> None:
     parser.add_argument("--figures", default=",".join(DATASETS),
                         help="datasets whose figure --table redraws (default: all)")  # fmt: skip
     args = parser.parse_args()
-    torch.set_num_threads(1)
-    for item in args.system:
-        name, _, path = item.partition("=")
+    if args.system and not args.dataset:
+        parser.error("--system needs --dataset")
+    if args.system or args.table:
+        import torch
+
+        torch.set_num_threads(1)
+    for name, path in args.system:
         row = evaluate_row(args.dataset, name, path, args.quick, args.fcn)
-        RESULTS.mkdir(exist_ok=True)
-        with ROWS.open("a") as handle:
-            handle.write(json.dumps(row) + "\n")
+        append_row(ROWS, row)
         print(json.dumps(row))
     if args.table:
         rows = latest_rows()

@@ -1,22 +1,36 @@
-"""Evaluate checkpoints with `rank3dgan evaluate` and append one ablation row each to
-``benchmarks/results/control.jsonl``; ``--table`` rewrites ``benchmarks/results/control.md``
-from every row kept there (control issue).
+"""Evaluate checkpoints with `rank3dgan evaluate` and append one slider-control ablation row
+each to ``benchmarks/results/control.jsonl``; ``--table`` rewrites
+``benchmarks/results/control.md`` from every row kept there.
 
     python benchmarks/control_table.py --label "basis:64, 1200 steps" \\
         --command "rank3dgan train --preset cpu-body ..." \\
         --checkpoint runs/body/checkpoint-last.pt --data data/lite3000 --fcn fcn.pt
     python benchmarks/control_table.py --table
+    python benchmarks/control_table.py calibration --checkpoint models/body-weight-gender-cpu.pt \\
+        --data data/lite-wg [--codes 64 256 1024 --seeds 0 1 2 3 --check 4096]
 
 Prints the row as JSON.
+
+``calibration``: how precisely the quantile calibration places the slider's ends, by the
+number of codes. The calibration (``fit_quantile_calibration``) puts the user's r = -1 / +1
+where the median score of G(z, r) over ``codes`` latents reaches the real 4th / 96th
+percentile score. That median is an estimate: near the ends the real scores are sparse, so a
+small error in the median score is a large error in its quantile. For each number of codes and
+each seed this fits the calibration and measures, on ``check`` other latents (seed 1000), the
+real quantile of the median score at the user's r = -1 and +1. Prints one JSON object: per
+attribute and number of codes, those quantiles per seed, their mean absolute error from
+0.04 / 0.96, and the fit's seconds. One thread.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 
-RESULTS = Path(__file__).parent / "results"
+from common import RESULTS, append_row, make_parser, read_rows, table_head, table_row
+
 COLUMNS = (
     ("step", "steps"),
     ("calibrated", "calibrated"),
@@ -94,12 +108,9 @@ def write_table(rows: list[dict]) -> Path:
     for row in rows:
         by_data.setdefault(f"{row['data']} ({row['attribute']})", []).append(row)
     for data, group in by_data.items():
-        lines += [f"## {data}", "", "| recipe | " + " | ".join(h for _, h in COLUMNS) + " |",
-                  "|---" * (len(COLUMNS) + 1) + "|"]  # fmt: skip
+        lines += [f"## {data}", "", *table_head(["recipe", *(h for _, h in COLUMNS)])]
         for row in group:
-            lines.append(
-                f"| {row['label']} | " + " | ".join(_fmt(row.get(k)) for k, _ in COLUMNS) + " |"
-            )
+            lines.append(table_row([row["label"], *(_fmt(row.get(k)) for k, _ in COLUMNS)]))
         lines += ["", "Commands:", ""]
         lines += [f"- {row['label']}: `{row['command']}`" for row in group]
         lines.append("")
@@ -111,8 +122,63 @@ def write_table(rows: list[dict]) -> Path:
     return path
 
 
+def calibration(args: argparse.Namespace) -> dict:
+    """Per attribute and number of codes: the real quantiles the calibrated ends land at."""
+    import numpy as np
+    import torch
+
+    from rank3dgan.data import load_dataset
+    from rank3dgan.trained import load_checkpoint
+    from rank3dgan.trained.scorer import QUANTILE_ENDS
+    from rank3dgan.training.calibration import fit_quantile_calibration
+    from rank3dgan.training.slider import dataset_scorer
+
+    torch.set_num_threads(1)
+    model = load_checkpoint(args.checkpoint, calibrated=False)
+    attributes = model.attribute_names
+    scorer = dataset_scorer(load_dataset(args.data), attributes)
+    z_check = torch.randn(
+        args.check, model.latent_dim, generator=torch.Generator().manual_seed(1000)
+    )
+    out: dict = {"checkpoint": args.checkpoint, "check_latents": args.check}
+    out["attributes"] = {name: {} for name in attributes}
+    meshes = model.generator_meshes
+    for codes in args.codes:
+        rows = {name: {"low": [], "high": [], "seconds": []} for name in attributes}
+        for seed in args.seeds:
+            t0 = time.perf_counter()
+            cal, _ = fit_quantile_calibration(
+                meshes, scorer, model.latent_dim, model.device, count=codes,
+                seed=seed,
+            )  # fmt: skip
+            seconds = time.perf_counter() - t0
+            for a, name in enumerate(attributes):
+                for key, end in (("low", 0), ("high", -1)):
+                    r = torch.zeros(args.check, len(attributes))
+                    r[:, a] = cal.model[a][end]
+                    with torch.no_grad():
+                        s = torch.cat([
+                            scorer.score(meshes(z_check[i : i + 512], r[i : i + 512]))
+                            for i in range(0, args.check, 512)
+                        ])  # fmt: skip
+                    median = s.median(dim=0).values[None]  # (1, A)
+                    rows[name][key].append(float(scorer.quantile_of_score(median)[0, a]))
+                rows[name]["seconds"].append(seconds / len(attributes))
+        for name in attributes:
+            low, high = np.array(rows[name]["low"]), np.array(rows[name]["high"])
+            err = np.r_[np.abs(low - QUANTILE_ENDS[0]), np.abs(high - QUANTILE_ENDS[1])]
+            out["attributes"][name][str(codes)] = {
+                "low_quantile": low.round(4).tolist(),
+                "high_quantile": high.round(4).tolist(),
+                "mean_abs_error": float(err.mean()),
+                "max_abs_error": float(err.max()),
+                "seconds_per_attribute": float(np.mean(rows[name]["seconds"])),
+            }
+    return out
+
+
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = make_parser(__doc__)
     p.add_argument("--checkpoint")
     p.add_argument("--data")
     p.add_argument("--fcn")
@@ -122,8 +188,18 @@ def main() -> None:
     p.add_argument("--out", help="also write the evaluation report here")
     p.add_argument("--table", action="store_true", help="only rewrite control.md")
     p.add_argument("--report", help="make the row from a saved results.json instead")
+    sub = p.add_subparsers(dest="part", metavar="{calibration}")
+    about = "how precisely the calibration places the slider's ends, by the number of codes"
+    c = sub.add_parser("calibration", help=about, description=about)
+    c.add_argument("--checkpoint", required=True)
+    c.add_argument("--data", required=True, help="the dataset the model was trained on")
+    c.add_argument("--codes", type=int, nargs="+", default=[64, 256, 1024])
+    c.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
+    c.add_argument("--check", type=int, default=4096, help="latents of the measurement")
     args = p.parse_args()
-    RESULTS.mkdir(exist_ok=True)
+    if args.part == "calibration":
+        print(json.dumps(calibration(args), indent=1))
+        return
     store = RESULTS / "control.jsonl"
     if not args.table:
         if args.report:
@@ -136,11 +212,9 @@ def main() -> None:
         for name in report["attributes"]:
             row = row_of(report, args.label, args.command, not args.no_calibration, name)
             row["eval_seconds"] = report["seconds"]["total"]
-            with open(store, "a") as f:
-                f.write(json.dumps(row) + "\n")
+            append_row(store, row)
             print(json.dumps(row))
-    rows = [json.loads(x) for x in store.read_text().splitlines()] if store.exists() else []
-    write_table(rows)
+    write_table(read_rows(store))
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""The editing table (editing issue): one JSON row per checkpoint in results/editing.jsonl.
+"""The editing table: one JSON row per checkpoint in results/editing.jsonl.
 
 Per system and attribute, on held-out real meshes with known values (the ``evaluate`` editing
 section, :mod:`rank3dgan.evaluation.editing_section`): the Spearman of the encoded r* against
@@ -12,49 +12,55 @@ over heavy/light pairs (both ways) on an independent measure, and the quantile e
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
-from pathlib import Path
 
-FILE = Path(__file__).parent / "results" / "editing.jsonl"
+from common import (
+    RESULTS,
+    add_data,
+    add_rows,
+    add_systems,
+    append_row,
+    load_system,
+    make_parser,
+    read_rows,
+    table_head,
+    table_row,
+)
+
+FILE = RESULTS / "editing.jsonl"
 
 
 def table(rows: list[dict]) -> str:
     head = ["row", "system", "data", "attribute", "measure", "r* Spearman", "round trip mm",
             "transfer mean (min, max)", "pairs", "edit --to error mean / max"]  # fmt: skip
-    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    out = table_head(head)
     for r in rows:
         for a, e in r["editing"].items():
             tr, ed = e["transfer"], e["edit_to"]
-            out.append("| " + " | ".join([
+            out.append(table_row([
                 r.get("label", ""), r["system"], r["data"], a, e["measure"],
                 f"{e['spearman_r']:.3f}", f"{e['roundtrip_mm']:.1f}",
                 f"{tr['mean']:.0%} ({tr['min']:.0%}, {tr['max']:.0%})", str(tr["pairs"]),
                 f"{ed['mean_abs_error']:.3f} / {ed['max_abs_error']:.3f}",
-            ]) + " |")  # fmt: skip
+            ]))  # fmt: skip
     return "\n".join(out)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--data", help="dataset directory")
-    parser.add_argument("--system", action="append", default=[], metavar="NAME=CKPT")
-    parser.add_argument("--label", default="", help="stored with each row (e.g. the recipe)")
-    parser.add_argument("--append", action="store_true", help="append to editing.jsonl")
-    parser.add_argument("--table", action="store_true", help="print editing.jsonl as markdown")
+    parser = make_parser(__doc__)
+    add_data(parser)
+    add_systems(parser)
+    add_rows(parser, FILE.name)
     args = parser.parse_args()
     if args.table:
-        rows = [json.loads(x) for x in FILE.read_text().splitlines() if x.strip()]
-        print(table(rows))
+        print(table(read_rows(FILE)))
         return
-    from rank3dgan.baselines import load_system
     from rank3dgan.data import load_dataset
     from rank3dgan.evaluation.editing_section import editing_report
 
     dataset = load_dataset(args.data)
-    for item in args.system:
-        name, _, path = item.partition("=")
+    for name, path in args.system:
         model = load_system(path)
         t = time.perf_counter()
         report = editing_report(model, dataset)
@@ -63,8 +69,7 @@ def main() -> None:
                "seconds": time.perf_counter() - t}  # fmt: skip
         print(json.dumps(row), flush=True)
         if args.append:
-            with open(FILE, "a") as f:
-                f.write(json.dumps(row) + "\n")
+            append_row(FILE, row)
 
 
 if __name__ == "__main__":

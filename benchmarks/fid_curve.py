@@ -12,21 +12,11 @@ charts). Writes ``fid_curve.json`` and ``fid_curve.png`` to ``--out`` and prints
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
-import platform
 import time
 from pathlib import Path
 
-import numpy as np
-import torch
-
-from rank3dgan.data import load_dataset
-from rank3dgan.evaluation.evaluate import _generate, _real_charts
-from rank3dgan.evaluation.fcn import load_fcn, train_fcn
-from rank3dgan.evaluation.frechet import mean_fid
-from rank3dgan.training import load_checkpoint, train
+from common import add_data, load_fcn, machine, make_parser
 
 QUICK = dict(
     generator_widths=(16, 16, 16, 16),
@@ -41,6 +31,12 @@ QUICK = dict(
 
 def curve(preset, data, run, steps, every, overrides, net, real_features, samples, seed):
     """Train ``preset`` in chunks of ``every`` steps; mean-FID after each chunk."""
+    import torch
+
+    from rank3dgan.evaluation.evaluate import _generate
+    from rank3dgan.evaluation.frechet import mean_fid
+    from rank3dgan.training import load_checkpoint, train
+
     points = []
     for target in range(every, steps + 1, every):
         resume = (run / "checkpoint-last.pt").exists()
@@ -77,8 +73,8 @@ def plot(results: dict, path: Path) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", required=True, help="dataset directory")
+    parser = make_parser(__doc__)
+    add_data(parser, required=True)
     parser.add_argument("--out", required=True, help="output folder (runs, JSON, PNG)")
     parser.add_argument("--preset", default="cpu-body", help="ranking preset (cpu-body)")
     parser.add_argument("--steps", type=int, default=2000)
@@ -88,6 +84,12 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="tiny networks, 40 steps")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
+    import numpy as np
+
+    from rank3dgan.data import load_dataset
+    from rank3dgan.evaluation.evaluate import _real_charts
+    from rank3dgan.evaluation.fcn import train_fcn
+
     if args.quick:
         args.steps, args.every, args.samples = 40, 20, 64
     out = Path(args.out)
@@ -108,7 +110,7 @@ def main() -> None:
         )  # fmt: skip
     plot(results, out / "fid_curve.png")
     report = {
-        "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
+        "machine": machine(),
         "data": str(args.data),
         "steps": args.steps,
         "every": args.every,

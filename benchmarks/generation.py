@@ -10,18 +10,22 @@ denormalisation, cone-smoothed lift); without, a freshly built, untrained genera
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
-import platform
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
+
+from common import machine, make_parser
+
+if TYPE_CHECKING:
+    import torch
 
 
 def timed(fn, repeats: int, device: torch.device) -> dict:
     """Median and best wall time of ``fn()`` in ms, after two warm-up calls."""
+    import torch
+
     for _ in range(2):
         fn()
     times = []
@@ -58,12 +62,14 @@ def fresh_model(device: torch.device):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = make_parser(__doc__)
     parser.add_argument("--checkpoint", help="a trained checkpoint (default: untrained cpu-body)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--threads", type=int, help="torch CPU threads (default: torch's)")
     args = parser.parse_args()
+    import torch
+
     if args.threads:
         torch.set_num_threads(args.threads)
     device = torch.device(args.device)
@@ -97,8 +103,7 @@ def main() -> None:
     info["generator_parameters"] = count_parameters(generator)
     results: dict = {
         "machine": {
-            "platform": platform.platform(),
-            "cpus": os.cpu_count(),
+            **machine(),
             "torch_threads": torch.get_num_threads(),
             "device": str(device),
             "cuda": torch.cuda.get_device_name(0) if device.type == "cuda" else None,

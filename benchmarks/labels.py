@@ -29,15 +29,22 @@ import argparse
 import dataclasses
 import json
 import platform
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-RESULTS = Path(__file__).parent / "results"
-sys.path.insert(0, str(Path(__file__).parent))
+from common import (
+    RESULTS,
+    add_data,
+    add_rows,
+    add_systems,
+    append_row,
+    command_line,
+    load_system,
+    make_parser,
+)
 
 
 def curve(args: argparse.Namespace) -> dict:
@@ -153,7 +160,7 @@ def latency(args: argparse.Namespace) -> dict:
 
 
 def sliders(args: argparse.Namespace) -> dict:
-    from diversity import load_system, template_control
+    from diversity import template_control
     from rank3dgan.data import load_dataset
     from rank3dgan.evaluation.sample_distribution import distribution_report
     from rank3dgan.labels import hidden_values
@@ -169,8 +176,7 @@ def sliders(args: argparse.Namespace) -> dict:
     for a in labelled:
         truth[:, dataset.attribute_names.index(a)] = hidden
     out = {"part": "sliders", "data": args.data, "hidden": args.hidden, "systems": {}}
-    for spec in args.system:
-        name, path = spec.split("=", 1)
+    for name, path in args.system:
         model = load_system(path)
         # the system's attributes in its own order (template_control indexes truth by it)
         names = list(model.attribute_names)
@@ -213,38 +219,36 @@ def sweep_picture(model, dataset, path: Path, rows: int = 3, steps: int = 5) -> 
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = make_parser(__doc__)
     sub = parser.add_subparsers(dest="part", required=True)
     c = sub.add_parser("curve")
-    c.add_argument("--data", required=True)
+    add_data(c, required=True)
     c.add_argument("--hidden", default="muscle")
     c.add_argument("--counts", type=int, nargs="+", default=[25, 50, 100, 150, 200, 400, 800])
     c.add_argument("--flips", type=float, nargs="+", default=[0.0, 0.15, 0.3])
     c.add_argument("--seeds", type=int, default=3)
     t = sub.add_parser("latency")
-    t.add_argument("--data", required=True)
+    add_data(t, required=True)
     t.add_argument("--hidden", default="muscle")
     t.add_argument("--strategy", default="active")
     t.add_argument("--answers", type=int, default=200)
     t.add_argument("--think", type=float, default=1.0, help="seconds a person looks (1.0)")
     s = sub.add_parser("sliders")
-    s.add_argument("--data", required=True)
+    add_data(s, required=True)
     s.add_argument("--hidden", default="muscle")
-    s.add_argument("--system", action="append", required=True, metavar="NAME=CHECKPOINT")
+    add_systems(s, required=True)
     s.add_argument("--samples", type=int, default=200)
     s.add_argument("--sweeps", type=int, default=16)
     s.add_argument("--pictures", help="folder for one sweep picture per system")
     for p in (c, t, s):
-        p.add_argument("--append", action="store_true", help="add to results/labels.jsonl")
-        p.add_argument("--label", default="", help="row label")
+        add_rows(p, "labels.jsonl", table=False)
     args = parser.parse_args()
     result = {"curve": curve, "latency": latency, "sliders": sliders}[args.part](args)
     result["label"] = args.label
-    result["command"] = " ".join(sys.argv)
+    result["command"] = command_line()
     print(json.dumps(result, default=float))
     if args.append:
-        with open(RESULTS / "labels.jsonl", "a") as f:
-            f.write(json.dumps(result, default=float) + "\n")
+        append_row(RESULTS / "labels.jsonl", result, default=float)
 
 
 if __name__ == "__main__":

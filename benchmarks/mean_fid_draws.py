@@ -18,18 +18,20 @@ means to each other system's.
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import time
 from pathlib import Path
 
 import numpy as np
-import torch
+
+from common import add_data, add_systems, load_fcn, load_system, make_parser
 
 
 def chart_features(fcn, ops, verts: np.ndarray, batch: int = 256) -> np.ndarray:
     """Per-chart FCN features of meshes on the template: (N, V, 3) metres -> (N, K, D)."""
+    import torch
+
     out = []
     for s in range(0, len(verts), batch):
         charts = torch.from_numpy(np.asarray(ops.sample(verts[s : s + batch]), np.float32))
@@ -40,6 +42,8 @@ def chart_features(fcn, ops, verts: np.ndarray, batch: int = 256) -> np.ndarray:
 def system_meshes(model, count: int, seed: int, batch: int = 256) -> np.ndarray:
     """``count`` random meshes (N, V, 3) of a template-topology system: z from its own
     ``sample_latents(count, seed)``, r ~ U(-1, 1) per attribute from the same seed."""
+    import torch
+
     z = model.sample_latents(count, seed=seed)
     names = model.attribute_names
     gen = torch.Generator().manual_seed(seed)
@@ -56,19 +60,19 @@ def summary(values: list[float]) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--data", required=True, help="dataset directory")
+    parser = make_parser(__doc__)
+    add_data(parser, required=True)
     parser.add_argument("--fcn", required=True, help="chart FCN of the dataset (train-fcn)")
-    parser.add_argument("--system", action="append", default=[], metavar="NAME=CKPT")
+    add_systems(parser)
     parser.add_argument("--samples", type=int, default=2000, help="meshes per draw")
     parser.add_argument("--draws", type=int, default=4)
     parser.add_argument("--out", help="also write the JSON here")
     args = parser.parse_args()
 
-    from rank3dgan.baselines import load_system
+    import torch
+
     from rank3dgan.charts.multichart import template_operators
     from rank3dgan.data import load_dataset
-    from rank3dgan.evaluation.fcn import load_fcn
     from rank3dgan.evaluation.frechet import mean_fid
 
     t0 = time.perf_counter()
@@ -95,8 +99,7 @@ def main() -> None:
         "held_out": len(held),
         "systems": {"real vs real": summary(real)},
     }
-    for item in args.system:
-        name, _, path = item.partition("=")
+    for name, path in args.system:
         model = load_system(path)
         values = [
             mean_fid(chart_features(fcn, ops, system_meshes(model, args.samples, s)), f_held)[

@@ -10,12 +10,27 @@ the shipped file against with independent measures. Prints one markdown table ro
 
 ``--write`` also puts the rows into the tables of README.md and models/README.md (the summary
 table's rows, and each model section's metric table), leaving the prose as it is.
+
+``pictures``: a card's identity pictures, for a model of several attributes (defaults: the
+face model of age, gender and fat), into ``--out`` with their record ``identity_examples.json``:
+
+- ``plane_age_gender.png``: ``generate`` of the age x gender plane (5 x 5, one z; ``--plane``);
+- ``edit_age.png``: ``edit`` of a held-out face along age (its reconstruction and sweeps;
+  ``--edit``);
+- ``transfer_fat.png``: ``transfer`` of fat from the fattest held-out face to the leanest one
+  (reference, target, output; ``--transfer``), with the measured positions printed as JSON.
+
+    python benchmarks/model_cards.py pictures --checkpoint models/face-age-gender-cpu.pt \\
+        --data data/face-agu --out models/reports/face-age-gender-cpu
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
+
+from common import make_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = {  # name -> (prepare source, source options)
@@ -28,15 +43,15 @@ MODELS = {  # name -> (prepare source, source options)
 LEAK_MEASURES = {"anny-face": ("height", "width", "depth")}
 """Leakage the cards bound, per source (default: height and overall size)."""
 LEAK_TARGETS = {"anny-face": {"height": 0.2, "width": 0.2, "depth": 0.2}}
-"""DESIGN.md §7 leakage targets per source (default: body height 0.1)."""
+"""docs/targets.md's leakage targets per source (default: body height 0.1)."""
 TARGETS = {"effect_sd": 1.0, "sweep_ratio": 1.5, "random_ratio": 1.5, "cov": 0.5, "one_nna": 0.65}
-"""DESIGN.md §7 targets a card reports as met or not (``targets_met``); the shipped-model test
+"""docs/targets.md's targets a card reports as met or not (``targets_met``); the shipped-model test
 asserts each met one on a fresh re-measurement."""
 
 
 EDIT_TARGETS = {"spearman_r": 0.95, "transfer_low": 0.9, "transfer_high": 1.1,
                 "transfer_min": 0.75, "edit_to": 0.1}  # fmt: skip
-"""The editing issue's targets (r* Spearman, transfer carried, edit --to quantile error)."""
+"""The editing targets (r* Spearman, transfer carried, edit --to quantile error)."""
 
 
 def card(name: str, source: str, options: dict | None, report: dict) -> tuple[dict, list[str]]:
@@ -69,7 +84,7 @@ def card(name: str, source: str, options: dict | None, report: dict) -> tuple[di
             "ends_inside": c["ends"]["inside"],
         }
         e = (report.get("editing") or {}).get(attribute)
-        if e is not None:  # the editing issue's figures and targets
+        if e is not None:  # the editing figures and targets
             tr = e["transfer"]
             sliders[attribute]["editing"] = {
                 "measure": e["measure"],
@@ -230,8 +245,77 @@ def write_readmes(rows: list[str], tables: dict[str, str]) -> None:
         path.write_text(text)
 
 
+def pictures(args: argparse.Namespace) -> dict:
+    """The plane, edit and transfer pictures of a card, and their record."""
+    import shutil
+    import tempfile
+
+    import numpy as np
+
+    from rank3dgan.apps.edit import edit, transfer
+    from rank3dgan.apps.generate import generate
+    from rank3dgan.apps.meshio import write_mesh
+    from rank3dgan.data import load_dataset
+    from rank3dgan.render import render_grid, save_png
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ds = load_dataset(args.data)
+    names = list(ds.attribute_names)
+    held = np.flatnonzero(ds.mesh_split != 0)
+    plane, swept, moved_attribute = tuple(args.plane), args.edit, args.transfer
+    record = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        grid = generate(args.checkpoint, tmp / "plane", attributes=plane, steps=5, count=1,
+                        size=128)  # fmt: skip
+        shutil.copy(grid.grid, out / f"plane_{'_'.join(plane)}.png")
+        face = held[0]
+        mesh = write_mesh(ds.verts[face], ds.faces, tmp / "face.obj", "obj")
+        edited = edit(args.checkpoint, mesh, tmp / "edit", attribute=swept, steps=4, size=128)
+        shutil.copy(edited.grid, out / f"edit_{swept}.png")
+        info = {k: v for k, v in edited.info.items() if k != "r_encoded_all"}
+        true_value = float(ds.attributes[face, names.index(swept)])
+        record[f"edit_{swept}"] = {"mesh": int(face), f"true_{swept}": true_value, **info}
+        column = names.index(moved_attribute)
+        values = ds.attributes[held, column]
+        ref, tgt = held[np.argmax(values)], held[np.argmin(values)]
+        ref_obj = write_mesh(ds.verts[ref], ds.faces, tmp / "ref.obj", "obj")
+        tgt_obj = write_mesh(ds.verts[tgt], ds.faces, tmp / "tgt.obj", "obj")
+        moved = transfer(args.checkpoint, ref_obj, tgt_obj, tmp / "moved.obj",
+                         attribute=moved_attribute)  # fmt: skip
+        image = render_grid(
+            [ds.verts[ref], ds.verts[tgt], moved.verts[0]], ds.faces, cols=3, size=160,
+            labels=[f"reference ({moved_attribute} {ds.attributes[ref, column]:.2f})",
+                    f"target ({moved_attribute} {ds.attributes[tgt, column]:.2f})",
+                    f"target with the reference's {moved_attribute}"],
+        )  # fmt: skip
+        save_png(image, out / f"transfer_{moved_attribute}.png")
+        record[f"transfer_{moved_attribute}"] = {"reference": int(ref), "target": int(tgt),
+                                                 **moved.info}  # fmt: skip
+    (out / "identity_examples.json").write_text(json.dumps(record, indent=1) + "\n")
+    return record
+
+
 def main() -> None:
-    import sys
+    parser = make_parser(__doc__)
+    parser.add_argument(
+        "--write", action="store_true",
+        help="also put the rows into the tables of README.md and models/README.md",
+    )  # fmt: skip
+    sub = parser.add_subparsers(dest="part", metavar="{pictures}")
+    about = "a card's plane, edit and transfer pictures (generate, edit, transfer)"
+    p = sub.add_parser("pictures", help=about, description=about)
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--data", required=True, help="the model's dataset (held-out meshes)")
+    p.add_argument("--out", required=True, help="the model's report folder")
+    p.add_argument("--plane", nargs=2, default=["age", "gender"], metavar=("A", "B"))
+    p.add_argument("--edit", default="age", help="the attribute a held-out mesh is swept along")
+    p.add_argument("--transfer", default="fat", help="the attribute moved from one to another")
+    args = parser.parse_args()
+    if args.part == "pictures":
+        print(json.dumps(pictures(args)))
+        return
 
     cards, rows, tables = {}, [], {}
     for name, (source, options) in MODELS.items():
@@ -251,7 +335,7 @@ def main() -> None:
         if path.is_file():
             tables[name] = card_table(json.loads(path.read_text()), source)
             print(f"\n## {name}\n\n" + tables[name])
-    if "--write" in sys.argv[1:]:
+    if args.write:
         write_readmes(rows, tables)
 
 

@@ -1,4 +1,4 @@
-"""Benchmark dataset preparation and chart throughput from a dataset (DESIGN.md §7).
+"""Benchmark dataset preparation and chart throughput from a dataset (docs/targets.md).
 
 Prints one JSON object: seconds and peak RAM to prepare N meshes of a source, and how many
 meshes per second become charts through the template's sampling operator W (numpy/scipy and
@@ -9,22 +9,15 @@ torch sparse on the CPU). ``--quick`` prepares 2,000 lite bodies instead of 15,0
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
-import platform
 import resource
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from rank3dgan.charts.multichart import build_chart_operators
-from rank3dgan.data import prepare_dataset
-from rank3dgan.geometry.operators import apply_sampling
-from rank3dgan.geometry.torch_ops import sample_charts, to_torch_sparse
+from common import machine, make_parser
 
 
 def peak_rss_gb() -> float:
@@ -33,6 +26,13 @@ def peak_rss_gb() -> float:
 
 
 def chart_throughput(ds, batch: int = 64, batches: int = 10) -> dict:
+    """Meshes per second from the dataset to charts through W, on scipy and torch sparse."""
+    import torch
+
+    from rank3dgan.charts.multichart import build_chart_operators
+    from rank3dgan.geometry.operators import apply_sampling
+    from rank3dgan.geometry.torch_ops import sample_charts, to_torch_sparse
+
     ops = build_chart_operators(ds.template_verts, ds.faces, ds.structure, ds.chart_size)
     w32 = ops.sampling.astype(np.float32)
     ids = np.arange(min(len(ds), batch * batches))
@@ -50,12 +50,14 @@ def chart_throughput(ds, batch: int = 64, batches: int = 10) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = make_parser(__doc__)
     parser.add_argument("--quick", action="store_true", help="2,000 lite bodies")
     parser.add_argument("--source", default=None, help="source (anny-body)")
     parser.add_argument("--meshes", type=int, default=None, help="N (15000)")
     parser.add_argument("--pairs", type=int, default=5000, help="P (5000)")
     args = parser.parse_args()
+    from rank3dgan.data import prepare_dataset
+
     source = args.source or ("anny-body-lite" if args.quick else "anny-body")
     meshes = args.meshes or (2000 if args.quick else 15000)
     with tempfile.TemporaryDirectory(dir=Path.cwd()) as tmp:
@@ -64,7 +66,7 @@ def main() -> None:
         seconds = time.perf_counter() - start
         rss = peak_rss_gb()
         result = {
-            "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
+            "machine": machine(),
             "source": source,
             "meshes": meshes,
             "pairs": args.pairs,

@@ -13,54 +13,53 @@ On CPU the paper presets run at batch 2 (``--paper-batch``); ``--quick`` skips t
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import resource
 import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-import torch
-from torch.utils._python_dispatch import TorchDispatchMode
-from torch.utils.flop_counter import flop_registry
+from common import make_parser
 
-from rank3dgan.charts.normalize import ChartNormalizer
-from rank3dgan.data.prepare import DEFAULT_COUNTS
-from rank3dgan.data.source import load_structure_file
-from rank3dgan.models.losses import (
-    generator_ranking_loss,
-    gradient_penalty,
-    ranking_loss,
-    wgan_critic_loss,
-    wgan_generator_loss,
-)
-from rank3dgan.trained import build_networks
-from rank3dgan.training.config import TRAIN_PRESETS
+if TYPE_CHECKING:
+    import torch
 
 STRUCTURE_OF = {"anny-body": "anny-body", "anny-body-lite": "anny-body-lite",
                 "anny-face": "anny-face"}  # fmt: skip
 
 
-class FlopCount(TorchDispatchMode):
-    """Counts matmul/conv FLOPs of every aten op (torch's flop registry), backward included.
+def count_flops(fn: Callable[[], None]) -> int:
+    """Matmul/conv FLOPs of one call of ``fn`` over every aten op (torch's flop registry),
+    backward included.
 
     (``FlopCounterMode`` itself tracks modules with hooks that break on the gradient
     penalty's ``autograd.grad``.)
     """
+    from torch.utils._python_dispatch import TorchDispatchMode
+    from torch.utils.flop_counter import flop_registry
 
-    def __init__(self) -> None:
-        super().__init__()
-        self.total = 0
+    class FlopCount(TorchDispatchMode):
+        def __init__(self) -> None:
+            super().__init__()
+            self.total = 0
 
-    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
-        kwargs = kwargs or {}
-        out = func(*args, **kwargs)
-        count = flop_registry.get(func._overloadpacket)
-        if count is not None:
-            self.total += count(*args, **kwargs, out_val=out)
-        return out
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            kwargs = kwargs or {}
+            out = func(*args, **kwargs)
+            count = flop_registry.get(func._overloadpacket)
+            if count is not None:
+                self.total += count(*args, **kwargs, out_val=out)
+            return out
+
+    with FlopCount() as counter:
+        fn()
+    return counter.total
 
 
 def _sync(device: torch.device) -> None:
+    import torch
+
     if device.type == "cuda":
         torch.cuda.synchronize(device)
 
@@ -77,6 +76,8 @@ def _time(fn, device: torch.device, repeats: int) -> float:
 
 def dense_throughput(device: torch.device) -> dict[str, float]:
     """FLOP/s of a large matmul and of a 3x3 convolution (forward) on this device."""
+    import torch
+
     size = 4096 if device.type == "cuda" else 1024
     a = torch.randn(size, size, device=device)
     mm = _time(lambda: a @ a, device, 5)
@@ -88,6 +89,21 @@ def dense_throughput(device: torch.device) -> dict[str, float]:
 
 
 def bench_preset(name: str, device: torch.device, batch: int | None, repeats: int) -> dict:
+    """Time, FLOPs and memory of one training step of a preset on random charts."""
+    import torch
+
+    from rank3dgan.charts.normalize import ChartNormalizer
+    from rank3dgan.data.source import load_structure_file
+    from rank3dgan.models.losses import (
+        generator_ranking_loss,
+        gradient_penalty,
+        ranking_loss,
+        wgan_critic_loss,
+        wgan_generator_loss,
+    )
+    from rank3dgan.trained import build_networks
+    from rank3dgan.training.config import TRAIN_PRESETS
+
     cfg = TRAIN_PRESETS[name]
     structure, _ = load_structure_file(STRUCTURE_OF[cfg.data_source])
     k, n = structure.n_charts, cfg.chart_size
@@ -134,9 +150,7 @@ def bench_preset(name: str, device: torch.device, batch: int | None, repeats: in
     if device.type == "cuda":
         torch.cuda.reset_peak_memory_stats(device)
     seconds = _time(step, device, repeats)
-    with FlopCount() as counter:
-        step()
-    flops = counter.total
+    flops = count_flops(step)
     result = {
         "batch": b,
         "pairs": p,
@@ -157,14 +171,19 @@ def bench_preset(name: str, device: torch.device, batch: int | None, repeats: in
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser = make_parser(__doc__)
     parser.add_argument("--quick", action="store_true", help="CPU presets only")
-    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--device", help="cpu or cuda (default: cuda when there is one)")
     parser.add_argument("--repeats", type=int, default=3, help="timed steps per preset")
     parser.add_argument("--paper-batch", type=int, default=2, help="paper batch on CPU (2)")
     parser.add_argument("--presets", nargs="+", help="presets to run (default: all ranked)")
     args = parser.parse_args()
-    device = torch.device(args.device)
+    import torch
+
+    from rank3dgan.data.prepare import DEFAULT_COUNTS
+    from rank3dgan.training.config import TRAIN_PRESETS
+
+    device = torch.device(args.device or ("cuda" if torch.cuda.is_available() else "cpu"))
     names = args.presets or ["cpu-body", "cpu-face", "paper-body64", "paper-face128"]
     dense = dense_throughput(device)
     peak = max(dense.values())

@@ -11,7 +11,6 @@ folder (the same cost per update as a fully trained one).
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform
@@ -20,7 +19,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-import torch
+
+from common import make_parser
 
 
 def fresh_checkpoint(folder: Path) -> Path:
@@ -41,11 +41,13 @@ def summary(times_ms: list[float]) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = make_parser(__doc__)
     parser.add_argument("--checkpoint", help="a trained checkpoint (default: fresh cpu-body)")
     parser.add_argument("--updates", type=int, default=50, help="slider updates timed (50)")
     parser.add_argument("--threads", type=int, help="torch CPU threads (default: torch's)")
     args = parser.parse_args()
+    import torch
+
     if args.threads:
         torch.set_num_threads(args.threads)
     from rank3dgan.viewer.app import _show, start_viewer

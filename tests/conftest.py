@@ -25,7 +25,7 @@ rest."""
 ANNY_FREE = frozenset(
     f"tests/{name}.py"
     for name in (
-        "test_docs", "test_layering", "test_render", "test_sizes",
+        "test_benchmarks", "test_docs", "test_layering", "test_render", "test_sizes",
         "baselines/test_atlasnet", "baselines/test_gmm", "baselines/test_linear",
         "baselines/test_voxel",
         "charts/test_normalize", "charts/test_picture", "charts/test_structure_alignment",

@@ -55,7 +55,7 @@ class Planted(nn.Module):
     def forward(self, z, r):
         verts = self.mesh_fn(z, r)  # (B, V, 3)
         raw = sample_charts(self.model.sampling, verts, self.model.chart_size)
-        return GeneratorOutput(self.model.normalizer.normalize(raw)[0], None, verts)
+        return GeneratorOutput(self.model.normalizer.normalize(raw), verts)
 
 
 def planted_model(model, mesh_fn):

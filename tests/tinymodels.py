@@ -22,7 +22,6 @@ TINY = dict(
     sweep_points=2,
     calibration_codes=16,  # the preset measures 1,024 codes per r: ~40 s per attribute
     generator_widths=(8, 8, 8, 8),
-    critic_widths=(8, 8, 8, 8),
     # An untrained 8-channel G outputs values of ~0.5, not the ~0.06 of the preset's widths: at
     # the preset's residual std of 0.03 its meshes would be ~3.5x the template's size, which
     # the input checks of edit/transfer/upload refuse. At 1 they stay near the template.
@@ -41,9 +40,7 @@ QUICK = dict(
     sample_count=1,
     sweep_points=2,
     generator_widths=(8, 8, 8, 8),
-    critic_widths=(8, 8, 8, 8),
     mlp_widths=(32,),
-    coefficient_critic_widths=(32,),
     calibrate=False,
 )
 """Overrides for short-run tests of training options: small networks, no encoder, no

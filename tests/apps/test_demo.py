@@ -26,7 +26,7 @@ def test_train_demo_prepares_trains_and_generates(tmp_path):
     tiny = dict(
         latent_dim=8, batch_size=4, pair_batch_size=2, encoder_steps=1, eval_every=100,
         sample_every=0, sample_count=1, sweep_points=2, generator_widths=(8, 8, 8, 8),
-        critic_widths=(8, 8, 8, 8), calibration_codes=8,
+        calibration_codes=8,
     )  # fmt: skip
     out = run_train_demo(tmp_path / "dt", steps=2, meshes=40, pairs=40, overrides=tiny)
     assert out == tmp_path / "dt" / "weight" and (out / "grid.png").is_file()

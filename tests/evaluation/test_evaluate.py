@@ -49,7 +49,7 @@ def checkpoint(lite_data, tmp_path_factory):
     overrides = dict(
         latent_dim=8, batch_size=4, pair_batch_size=2, encoder_steps=1, log_every=1,
         eval_every=2, sample_every=0, checkpoint_every=2, sample_count=1, sweep_points=2,
-        generator_widths=widths, critic_widths=widths, calibration_codes=8,
+        generator_widths=widths, calibration_codes=8,
     )  # fmt: skip
     run = tmp_path_factory.mktemp("eval") / "run"
     return train("cpu-body", lite_data, run, steps=2, overrides=overrides, progress=False)

@@ -32,7 +32,7 @@ def host_model(planted_data, tmp_path_factory):
     from rank3dgan.training import load_checkpoint, train
 
     overrides = dict(generator_output="basis:8", mlp_widths=(8,), latent_dim=8,
-                     critic_widths=(8, 8, 8, 8), batch_size=4, pair_batch_size=2,
+                     generator_widths=(8, 8, 8, 8), batch_size=4, pair_batch_size=2,
                      encoder_steps=0, eval_every=1000, sample_every=0,
                      calibration_codes=8)  # fmt: skip
     run = tmp_path_factory.mktemp("planted") / "run"

@@ -62,10 +62,10 @@ def test_basis_generator_charts_are_the_normalised_charts_of_its_mesh(
         num_charts=k, chart_size=n, num_attributes=1, latent_dim=4, widths=(8, 8),
         output="basis", basis_size=6, mlp_widths=(16,),
     )  # fmt: skip
-    G = BasisGenerator(cfg, basis, w, lambda c: norm.normalize(c)[0])
+    G = BasisGenerator(cfg, basis, w, norm.normalize)
     out = G(torch.randn(3, 4), torch.rand(3, 1))
     assert out.charts.shape == (3, k, 3, n, n) and out.verts.shape == (3, *base.shape)
-    expected = norm.normalize(sample_charts(w, out.verts, n))[0]
+    expected = norm.normalize(sample_charts(w, out.verts, n))
     torch.testing.assert_close(out.charts, expected, atol=1e-4, rtol=1e-4)
     # The coefficients it reports are the mesh's own.
     torch.testing.assert_close(basis.meshes(out.coefficients), out.verts, atol=1e-5, rtol=0)
@@ -95,18 +95,18 @@ def test_conditional_start_path_is_what_g_makes_with_its_mlp_at_zero(sphere_mesh
     basis = LinearBasis.fit(meshes, 4)
     values = basis.coefficients(meshes)
     common = dict(
-        num_charts=sphere_structure.n_charts, chart_size=8, num_attributes=1, latent_dim=4,
+        num_charts=sphere_structure.n_charts, chart_size=8, num_attributes=1, latent_dim=5,
         widths=(8, 8), output="basis", basis_size=4, mlp_widths=(16,), latent_skip=True,
     )  # fmt: skip
-    start = LatentStart("conditional", 4, 1).fit(values, scores=values[:, :1])
+    start = LatentStart("conditional:2", 4, 1).fit(values, scores=values[:, :1])
     G = BasisGenerator(
-        GeneratorConfig(**common, latent_start="conditional"), basis,
+        GeneratorConfig(**common, latent_start="conditional:2"), basis,
         to_torch_sparse(ops.sampling), lambda c: c, start=start,
     )  # fmt: skip
     with torch.no_grad():
         G.mlp[-1].weight.zero_()
         G.mlp[-1].bias.zero_()
-    z = torch.randn(5, 4, generator=g)
+    z = torch.randn(5, 5, generator=g)
     low, high = torch.full((5, 1), -1.0), torch.full((5, 1), 1.0)
     torch.testing.assert_close(G.coefficients(z, high), G.start_path(z, high))
     assert float((G.coefficients(z, high) - G.coefficients(z, low)).norm(dim=1).min()) > 1

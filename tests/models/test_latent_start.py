@@ -14,7 +14,6 @@ from rank3dgan.models.latent_start import (
     MARGINAL_LEVELS,
     LatentStart,
     marginal_map,
-    mixture_map,
     parse_start,
 )
 
@@ -42,20 +41,6 @@ def test_marginal_map_is_the_quantile_function_between_levels():
     assert bool((z.grad >= 0).all()) and float(z.grad.abs().sum()) > 0
 
 
-def test_mixture_map_picks_the_component_by_the_selector():
-    torch.manual_seed(1)
-    cumulative = torch.tensor([0.2, 0.7, 1.0])
-    means = torch.randn(3, 2) * 5
-    chol = torch.tril(torch.randn(3, 2, 2))
-    z, sel = torch.randn(30, 2), torch.randn(30) * 2
-    fast = mixture_map(z, sel, cumulative, means, chol)
-    for b in range(30):
-        u = _phi(float(sel[b]))
-        j = 0 if u < 0.2 else 1 if u < 0.7 else 2
-        slow = means[j] + chol[j] @ z[b]
-        torch.testing.assert_close(fast[b], slow, atol=1e-5, rtol=0)
-
-
 def test_marginals_fit_reproduces_a_skewed_bounded_distribution():
     gen = torch.Generator().manual_seed(2)
     values = torch.cat(
@@ -73,53 +58,6 @@ def test_marginals_fit_reproduces_a_skewed_bounded_distribution():
             assert abs(float(torch.quantile(out[:, k], q)) - real_q) < 0.05 * (1 + abs(real_q))
     assert float(out[:, 0].min()) >= float(values[:, 0].min()) - 1e-6  # never past the data
     assert float(out[:, 0].max()) <= float(values[:, 0].max()) + 1e-6
-
-
-def test_mixture_fit_reproduces_two_clusters_and_their_weights():
-    gen = torch.Generator().manual_seed(3)
-    a = torch.randn(3000, 2, generator=gen) * 0.1 + torch.tensor([3.0, 0.0])
-    b = torch.randn(1000, 2, generator=gen) * 0.1 - torch.tensor([3.0, 0.0])
-    start = LatentStart("mixture:2", 2).fit(torch.cat((a, b)))
-    out = start(torch.randn(20000, 3, generator=gen))
-    right = out[:, 0] > 0
-    assert abs(float(right.float().mean()) - 0.75) < 0.02
-    torch.testing.assert_close(out[right].mean(0), torch.tensor([3.0, 0.0]), atol=0.02, rtol=0)
-    assert abs(float(out[right].std(0)[1]) - 0.1) < 0.01
-    # Nothing lands between the clusters: the Gaussian start would put a third of it there.
-    assert float((out[:, 0].abs() < 2).float().mean()) < 0.001
-
-
-def test_conditional_start_recovers_the_line_and_the_spread_around_it():
-    """Planted: coefficients = a + s B + noise, s two attributes' standardised scores, one of
-    them two-humped (nothing between the humps); the fit recovers a and B, and at r the start
-    is centred on a + S((r + 1) / 2) B (S the real scores' quantile function) with the noise's
-    spread, whatever z is: the median r of the two-humped attribute lands on a hump's edge,
-    not in the gap."""
-    gen = torch.Generator().manual_seed(4)
-    n = 6000
-    hump = torch.rand(n, generator=gen) * 0.3 + 0.7 * (torch.rand(n, generator=gen) > 0.5)
-    s = torch.stack((torch.randn(n, generator=gen), hump), 1)
-    s = (s - s.mean(0)) / s.std(0)
-    a, slope = torch.tensor([1.0, -2.0, 0.5]), torch.tensor([[3.0, 0.0, 1.0], [0.0, -4.0, 2.0]])
-    noise = (torch.rand(n, 3, generator=gen) - 0.5) * 0.2  # uniform, std 0.058
-    # The fit reads any linear scale of the scores.
-    start = LatentStart("conditional", 3, attributes=2).fit(a + s @ slope + noise, scores=5 * s + 2)
-    torch.testing.assert_close(start.intercept, a, atol=0.01, rtol=0)
-    torch.testing.assert_close(start.slope, slope, atol=0.01, rtol=0)
-    for r in ([-1.0, -1.0], [1.0, -0.5], [0.2, 0.9], [0.0, 0.0]):
-        rr = torch.tensor(r).expand(4000, 2)
-        out = start(torch.randn(4000, 4, generator=gen), rr)
-        u = ((torch.tensor(r) + 1) / 2).clamp(0.02, 0.98)
-        grid = np.linspace(0, 1, MARGINAL_LEVELS)  # S: linear between 129 real quantiles
-        level = torch.tensor(
-            [np.interp(float(u[k]), grid, np.quantile(s[:, k].numpy(), grid)) for k in range(2)]
-        ).float()
-        torch.testing.assert_close(out.mean(0), a + level @ slope, atol=0.02, rtol=0)
-        assert torch.allclose(out.std(0), torch.full((3,), 0.2 / 12**0.5), atol=0.01)
-    gap = ((0.3 + 0.7) / 2 - float(hump.mean())) / float(hump.std())  # the gap's middle
-    assert float(start.scores_at(torch.zeros(1, 2), 1)[0, 1] - gap) ** 2 > 0.5**2
-    with pytest.raises(ValueError, match="attribute scores"):
-        LatentStart("conditional", 3, attributes=2).fit(a + noise)
 
 
 def test_conditional_mixture_draws_the_cluster_and_the_line_the_score_asks_for():
@@ -158,23 +96,24 @@ def test_conditional_mixture_draws_the_cluster_and_the_line_the_score_asks_for()
 
 
 def test_unfitted_start_loads_a_fitted_one_from_its_state_dict():
-    fitted = LatentStart("mixture:3", 4).fit(torch.randn(100, 4) * 3 + 1)
-    fresh = LatentStart("mixture:3", 4)
+    values = torch.randn(100, 4) * 3 + 1
+    fitted = LatentStart("conditional:3", 4, 1).fit(values, scores=values[:, :1])
+    fresh = LatentStart("conditional:3", 4, 1)
     fresh.load_state_dict(fitted.state_dict())
-    z = torch.randn(16, 5)
-    torch.testing.assert_close(fresh(z), fitted(z))
+    z, r = torch.randn(16, 5), torch.rand(16, 1) * 2 - 1
+    torch.testing.assert_close(fresh(z, r), fitted(z, r))
     assert LatentStart("gaussian", 4).state_dict() == {}  # old checkpoints load unchanged
 
 
 @pytest.mark.parametrize(
     "text, message",
     [
-        ("normal", "gaussian, marginals, conditional"),
-        ("mixture", "gaussian, marginals"),
-        ("mixture:0", "N >= 1"),
-        ("mixture:x", "N >= 1"),
+        ("normal", "gaussian, marginals or conditional:N"),
+        ("mixture:2", "gaussian, marginals or conditional:N"),
+        ("conditional", "gaussian, marginals or conditional:N"),
         ("conditional:0", "N >= 1"),
-        ("marginals:3", "gaussian, marginals"),
+        ("conditional:x", "N >= 1"),
+        ("marginals:3", "gaussian, marginals or conditional:N"),
     ],
 )
 def test_bad_start_names_are_refused(text, message):
@@ -187,7 +126,7 @@ def test_config_refuses_a_start_it_cannot_serve():
     with pytest.raises(ValueError, match="needs latent_skip"):
         GeneratorConfig(**base, latent_start="marginals")
     with pytest.raises(ValueError, match="selector"):
-        GeneratorConfig(**base, latent_dim=8, latent_skip=True, latent_start="mixture:2")
-    GeneratorConfig(**base, latent_dim=9, latent_skip=True, latent_start="mixture:2")
+        GeneratorConfig(**base, latent_dim=8, latent_skip=True, latent_start="conditional:2")
+    GeneratorConfig(**base, latent_dim=9, latent_skip=True, latent_start="conditional:2")
     with pytest.raises(ValueError, match="too few|at least"):
-        LatentStart("mixture:10", 2).fit(torch.randn(5, 2))
+        LatentStart("conditional:10", 2).fit(torch.randn(5, 2))

@@ -1,7 +1,6 @@
 """Losses against slow, obviously correct versions and hand-computed values."""
 
 import math
-from dataclasses import replace
 
 import pytest
 import torch
@@ -132,7 +131,7 @@ def test_gradient_penalty_of_a_linear_critic_by_hand():
     gp = gradient_penalty(lambda x: x @ w, real, fake, weight=10.0)
     assert gp.item() == pytest.approx(10.0 * (5.0 - 1.0) ** 2)
     smooth = gradient_penalty(lambda x: x @ w, real, fake, weight=0.5, target=0.0)
-    assert smooth.item() == pytest.approx(0.5 * 5.0**2)  # the rank head's smoothness penalty
+    assert smooth.item() == pytest.approx(0.5 * 5.0**2)  # R1's form: the norm itself
 
 
 def slow_gradient_penalty(critic, real, fake, log_real, log_fake, alpha):
@@ -140,7 +139,7 @@ def slow_gradient_penalty(critic, real, fake, log_real, log_fake, alpha):
     for b in range(real.shape[0]):
         x = (real[b] + alpha[b] * (fake[b] - real[b]))[None].requires_grad_(True)
         s = (log_real[b] + alpha[b] * (log_fake[b] - log_real[b]))[None].requires_grad_(True)
-        gx, gs = torch.autograd.grad(critic(x, s).score.sum(), (x, s))
+        gx, gs = torch.autograd.grad(critic(x, s).sum(), (x, s))
         norm = math.sqrt(float((gx**2).sum() + (gs**2).sum()))
         total += (norm - 1.0) ** 2
     return 10.0 * total / real.shape[0]
@@ -149,13 +148,16 @@ def slow_gradient_penalty(critic, real, fake, log_real, log_fake, alpha):
 def test_gradient_penalty_matches_per_sample_loop_with_two_inputs():
     torch.manual_seed(0)
     cfg = TINY_CRITIC
-    critic = Critic(replace(cfg, global_scale=True)).double()
+    net = Critic(cfg).double()
+    weights = torch.randn(3, dtype=torch.float64)
+
+    def critic(x, s):  # charts and a second input, e.g. per-chart numbers (B, 3)
+        return net(x).score + (torch.tanh(s) * weights).sum(1) * net(x).rank[:, 0]
+
     real, fake = torch.randn(2, 4, 3, 3, 8, 8, dtype=torch.float64).unbind(0)
     log_real, log_fake = torch.randn(2, 4, 3, dtype=torch.float64).unbind(0)
     alpha = torch.rand(4, dtype=torch.float64)
-    gp = gradient_penalty(
-        lambda x, s: critic(x, s).score, (real, log_real), (fake, log_fake), alpha=alpha
-    )
+    gp = gradient_penalty(critic, (real, log_real), (fake, log_fake), alpha=alpha)
     slow = slow_gradient_penalty(critic, real, fake, log_real, log_fake, alpha)
     assert gp.item() == pytest.approx(slow, rel=1e-9)
 

@@ -12,7 +12,6 @@ from rank3dgan.models.layers import (
     count_parameters,
     periodic_upsample2x,
     reference_init_,
-    zero_mean,
 )
 from rank3dgan.models.projection import SymmetryProjection, orbit_images
 
@@ -69,15 +68,6 @@ def test_upsample_is_equivariant_to_shifts_and_chart_symmetries():
     )
     for _, g in GROUP:
         torch.testing.assert_close(periodic_upsample2x(g(x)), g(periodic_upsample2x(x)))
-
-
-def test_zero_mean_is_exactly_centred_idempotent_and_passes_gradients():
-    x = torch.randn(2, 3, 3, 8, 8, dtype=torch.float64, requires_grad=True)
-    y = zero_mean(x)
-    torch.testing.assert_close(y.mean(dim=(-2, -1)), torch.zeros(2, 3, 3, dtype=torch.float64))
-    torch.testing.assert_close(zero_mean(y), y, rtol=0, atol=1e-14)
-    (y * torch.randn_like(y)).sum().backward()
-    assert x.grad is not None and x.grad.abs().sum() > 0
 
 
 def test_reference_init_std():

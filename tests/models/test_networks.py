@@ -33,11 +33,10 @@ def tiny_structure(n: int = 8) -> LandmarkStructure:
 
 
 def tiny_models(**options):
-    g_cfg = replace(TINY.generator, **{k: v for k, v in options.items() if k != "critic"})
-    d_cfg = replace(TINY.critic, global_scale=g_cfg.global_scale)
+    g_cfg = replace(TINY.generator, **options)
     torch.manual_seed(0)
     chart_std = torch.tensor([1.0, 0.5, 2.0])
-    return Generator(g_cfg, tiny_structure(), chart_std), Critic(d_cfg), g_cfg
+    return Generator(g_cfg, tiny_structure(), chart_std), Critic(TINY.critic), g_cfg
 
 
 def sample(cfg: GeneratorConfig, batch: int = 4):
@@ -57,16 +56,14 @@ def assert_landmark_consistent(s: LandmarkStructure, charts: torch.Tensor) -> No
 
 
 @pytest.mark.parametrize("projection", ["max", "mean"])
-def test_generator_output_is_invariant_zero_mean_and_landmark_consistent(projection):
+def test_generator_output_is_invariant_and_landmark_consistent(projection):
     g, _, cfg = tiny_models(projection=projection, landmark_gamma=0.0)
     g.eval()
-    charts, log_scale, verts, coefficients = g(*sample(cfg))
+    charts, verts, coefficients = g(*sample(cfg))
     assert verts is None and coefficients is None  # the chart generator makes no mesh
-    assert charts.shape == (4, 3, 3, 8, 8) and log_scale is None
+    assert charts.shape == (4, 3, 3, 8, 8)
     for image in orbit(charts, "sphere"):
         assert torch.equal(image, charts)
-    torch.testing.assert_close(charts.mean(dim=(-2, -1)), torch.zeros(4, 3, 3), atol=1e-6, rtol=0)
-    # the zero-mean layer only shifts charts, so an exact s-t fit still exists
     assert_landmark_consistent(g.landmarks.structure, charts)
 
 
@@ -75,7 +72,7 @@ def test_chart_offset_makes_the_offset_charts_landmark_consistent():
     must act on deviation + mean (an affine image of the mesh), not on the deviation alone."""
     from rank3dgan.models.projection import SymmetryProjection
 
-    cfg = replace(TINY.generator, landmark_gamma=0.0, zero_mean=False)
+    cfg = replace(TINY.generator, landmark_gamma=0.0)
     offset = SymmetryProjection("sphere", "mean")(torch.randn(1, 3, 3, 8, 8))[0]
     torch.manual_seed(0)
     g = Generator(cfg, tiny_structure(), torch.tensor([1.0, 0.5, 2.0]), offset).eval()
@@ -110,11 +107,10 @@ def test_disk_generator_without_landmarks_is_reflection_invariant():
 
 
 def test_every_parameter_gets_a_gradient_through_generator_and_critic():
-    g, d, cfg = tiny_models(global_scale=True)
+    g, d, cfg = tiny_models()
     g.train()
     out = g(*sample(cfg))
-    assert out.log_scale.shape == (4, 3)
-    critic = d(out.charts, out.log_scale)
+    critic = d(out.charts)
     (critic.score.sum() + critic.rank.sum()).backward()
     for name, p in [*g.named_parameters(), *d.named_parameters()]:
         assert p.grad is not None and p.grad.abs().sum() > 0, name
@@ -136,8 +132,6 @@ def test_critic_input_errors():
     d = Critic(TINY.critic)
     with pytest.raises(ValueError, match="expected charts"):
         d(torch.randn(2, 4, 3, 8, 8))
-    with pytest.raises(ValueError, match="log_scale"):
-        d(torch.randn(2, 3, 3, 8, 8), torch.zeros(2, 3))
     with pytest.raises(ValueError, match="expected z"):
         Generator(TINY.generator, tiny_structure())(torch.randn(2, 5), torch.randn(2, 2))
     with pytest.raises(ValueError, match="LandmarkStructure"):
@@ -196,10 +190,10 @@ def test_parameter_counts_match_the_paper(name, generator_millions, critic_milli
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
 def test_forward_backward_on_cuda():
-    g, d, cfg = tiny_models(global_scale=True)
+    g, d, cfg = tiny_models()
     g, d = g.cuda(), d.cuda()
     z, r = sample(cfg)
     out = g(z.cuda(), r.cuda())
-    critic = d(out.charts, out.log_scale)
+    critic = d(out.charts)
     critic.score.sum().backward()
     assert out.charts.is_cuda and g.linear.weight.grad is not None

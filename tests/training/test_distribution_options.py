@@ -1,7 +1,7 @@
-"""The distribution issue's training options: each shows in the dry run, refuses a combination
-it cannot serve, and changes what it claims in a short run (minibatch std is in the
-coefficient critic's forward pass, the coefficient critic trains and resumes exactly, the chart
-critic skips the steps it should, the least-change penalty shrinks what r moves)."""
+"""The distribution options of training: each shows in the dry run, refuses a combination it
+cannot serve, and changes what it claims in a short run (minibatch std is in the coefficient
+critic's forward pass, the coefficient critic trains and resumes exactly, the chart critic
+skips the steps it should, the least-change penalty shrinks what r moves)."""
 
 from __future__ import annotations
 
@@ -12,13 +12,13 @@ import torch
 
 from rank3dgan.cli import main as cli_main
 from rank3dgan.models.coefficient_critic import CoefficientCritic, minibatch_std
-from rank3dgan.trained.config import TrainConfig
-from rank3dgan.training import TrainingError, read_checkpoint, train
+from rank3dgan.trained.config import TrainConfig, apply_overrides
+from rank3dgan.training import TrainingError, get_preset, read_checkpoint, train
 
 import tinymodels
 
 QUICK = tinymodels.QUICK
-COEF = dict(coefficient_critic_weight=1.0, coefficient_critic_steps=2, minibatch_std=True)
+COEF = dict(coefficient_critic_weight=1.0, coefficient_critic_steps=2)
 
 
 @pytest.fixture(scope="module")
@@ -50,17 +50,17 @@ def test_minibatch_std_makes_the_score_depend_on_the_rest_of_the_batch():
 
 def test_dry_run_shows_the_options(lite, tmp_path, capsys):
     args = ["train", "--preset", "cpu-body", "--data", str(lite), "--out", str(tmp_path / "r"),
-            "--dry-run", "--set", "coefficient_critic_weight=0.5", "--set", "minibatch_std=true",
+            "--dry-run", "--set", "coefficient_critic_weight=0.5",
             "--set", "least_change_weight=0.05", "--set", "chart_critic_every=3",
             "--set", "coefficient_critic_steps=4",
             "--set", "coefficient_rank_weight=0.2"]  # fmt: skip
     assert cli_main(args) == 0
     config = json.loads(capsys.readouterr().out)["config"]
-    assert config["coefficient_critic_weight"] == 0.5 and config["minibatch_std"] is True
+    assert config["coefficient_critic_weight"] == 0.5
     assert config["least_change_weight"] == 0.05 and config["chart_critic_every"] == 3
     assert config["coefficient_critic_steps"] == 4 and config["coefficient_rank_weight"] == 0.2
-    # The CPU presets' quantile loss and slider scale.
-    assert config["quantile_weight"] == 1.0 and config["calibration_scale"] == "quantile"
+    # The CPU presets' quantile loss and (quantile-scale) slider calibration.
+    assert config["quantile_weight"] == 1.0 and config["calibrate"] is True
     assert not (tmp_path / "r").exists()
 
 
@@ -76,11 +76,9 @@ def test_dry_run_shows_the_options(lite, tmp_path, capsys):
         (dict(generator_output="basis:8", coefficient_critic_weight=-1.0), ">= 0"),
         (dict(generator_output="charts", quantile_weight=1.0), "quantile_weight=0"),
         (dict(generator_output="basis:8", quantile_weight=-1.0), ">= 0"),
-        (dict(generator_output="basis:8", calibration_scale="pixels"), "calibration_scale"),
-        (dict(generator_output="basis:8", coefficient_critic_input="code"), "decoder:D"),
         (dict(adversarial_loss="hinge"), "adversarial_loss must be one of"),
         (dict(r1_weight=-1.0), "r1_weight"),
-        (dict(rank_ramp_steps=-5), "rank_ramp_steps"),
+        (dict(generator_output="basis:8", latent_start="mixture:2"), "conditional:N"),
     ],
 )
 def test_combinations_it_cannot_serve_are_refused(fields, message):
@@ -142,12 +140,12 @@ def test_least_change_penalty_shrinks_what_r_moves(lite, tmp_path):
     assert moved[5.0] < 0.5 * moved[0.0], moved
 
 
-def test_latent_skip_starts_g_as_the_gaussian_on_the_coefficients(lite, tmp_path):
+def test_the_gaussian_start_starts_g_as_the_gaussian_on_the_coefficients(lite, tmp_path):
     from rank3dgan.trained import load_checkpoint
 
     spread = {}
     for skip in (False, True):
-        overrides = dict(QUICK, latent_skip=skip, latent_dim=48, latent_start="gaussian")
+        overrides = dict(QUICK, latent_dim=48, latent_start="gaussian" if skip else "none")
         run = tmp_path / f"skip{skip}"
         train("cpu-body", lite, run, steps=1, overrides=overrides)
         model = load_checkpoint(run / "checkpoint-last.pt", calibrated=False)
@@ -161,8 +159,8 @@ def test_latent_skip_starts_g_as_the_gaussian_on_the_coefficients(lite, tmp_path
     assert len(spread[True]) == 35
     assert float(spread[True].min()) > 0.8 and float(spread[True].max()) < 1.25
     assert float(spread[False].mean()) < 0.5
-    with pytest.raises(TrainingError, match="latent_skip"):
-        TrainConfig(generator_output="charts", latent_skip=True, chart_critic_every=2,
+    with pytest.raises(TrainingError, match="latent_start"):
+        TrainConfig(generator_output="charts", latent_start="gaussian", chart_critic_every=2,
                     coefficient_critic_weight=1.0)  # fmt: skip
 
 
@@ -190,7 +188,7 @@ def test_the_quantile_loss_puts_g_at_the_asked_quantiles(lite, tmp_path):
     assert any("loss/quantile" in line for line in log.splitlines())
 
 
-@pytest.mark.parametrize("start", ["marginals", "mixture:2", "conditional:2"])
+@pytest.mark.parametrize("start", ["marginals", "conditional:2"])
 def test_latent_start_is_fitted_to_the_training_coefficients_and_resumes(lite, tmp_path, start):
     """After one step G's start is the fit to the real coefficients (not the unfitted default;
     the conditional start's with the run's real-data scores), it travels in the checkpoint,
@@ -199,7 +197,7 @@ def test_latent_start_is_fitted_to_the_training_coefficients_and_resumes(lite, t
     from rank3dgan.models.latent_start import LatentStart
     from rank3dgan.trained import load_checkpoint
 
-    overrides = dict(QUICK, latent_skip=True, latent_dim=48, latent_start=start)
+    overrides = dict(QUICK, latent_dim=48, latent_start=start)
     run = tmp_path / "run"
     train("cpu-body", lite, run, steps=1, overrides=overrides)
     model = load_checkpoint(run / "checkpoint-last.pt", calibrated=False)
@@ -224,12 +222,14 @@ def test_latent_start_is_fitted_to_the_training_coefficients_and_resumes(lite, t
     resumed = load_checkpoint(run / "checkpoint-last.pt", calibrated=False).generator
     for name, value in expected.state_dict().items():
         torch.testing.assert_close(resumed.start.state_dict()[name], value, atol=1e-4, rtol=1e-4)
-    # Without the skip there is no start: the field is not used (a preset's start does not
-    # stop `--set latent_skip=false`).
-    plain = TrainConfig(generator_output="basis:8", latent_start="marginals")
-    assert plain.model(1, 64, "disk", 1).generator.latent_start == "gaussian"
-    with pytest.raises(TrainingError, match="mixture:N"):
-        TrainConfig(generator_output="basis:8", latent_skip=True, latent_start="mix")
+    # latent_start=none is no start and no skip (what an older `--set latent_skip=false` or a
+    # stored latent_skip false becomes, whatever start the preset names).
+    plain = TrainConfig(generator_output="basis:8")
+    g = plain.model(1, 64, "disk", 1).generator
+    assert plain.latent_start == "none" and g.latent_start == "gaussian" and not g.latent_skip
+    assert apply_overrides(get_preset("cpu-body"), {"latent_skip": False}).latent_start == "none"
+    with pytest.raises(TrainingError, match="conditional:N"):
+        TrainConfig(generator_output="basis:8", latent_start="mix")
 
 
 def test_non_saturating_loss_with_r1_trains_both_critics_and_logs(lite, tmp_path):
@@ -246,27 +246,6 @@ def test_non_saturating_loss_with_r1_trains_both_critics_and_logs(lite, tmp_path
     a = read_checkpoint(tmp_path / "ns" / "checkpoint-last.pt")["coefficient_critic"]
     b = read_checkpoint(wgan / "checkpoint-last.pt")["coefficient_critic"]
     assert any(not torch.equal(a[k], b[k]) for k in a)  # the loss is not ignored
-
-
-def test_rank_ramp_starts_g_without_its_attribute_terms(lite, tmp_path):
-    from rank3dgan.training.steps import rank_ramp
-
-    cfg = TrainConfig(rank_ramp_steps=4)
-    assert [rank_ramp(cfg, s) for s in (0, 1, 4, 9)] == [0.0, 0.25, 1.0, 1.0]
-    assert rank_ramp(TrainConfig(), 0) == 1.0
-    # Step 0 of a ramped run is the step of a run whose attribute weights are all 0.
-    base = dict(QUICK, **COEF, coefficient_rank_weight=0.5, quantile_weight=1.0)
-    off = dict(base, rank_weight=0.0, coefficient_rank_weight=0.0, quantile_weight=0.0)
-    train("cpu-body", lite, tmp_path / "ramp", steps=1, overrides=dict(base, rank_ramp_steps=100))
-    train("cpu-body", lite, tmp_path / "off", steps=1, overrides=off)
-    train("cpu-body", lite, tmp_path / "on", steps=1, overrides=base)
-    ramp, zero, full = (
-        read_checkpoint(tmp_path / n / "checkpoint-last.pt")["generator"]
-        for n in ("ramp", "off", "on")
-    )
-    for name, value in ramp.items():
-        torch.testing.assert_close(value, zero[name], rtol=0, atol=1e-7, msg=name)
-    assert any(not torch.allclose(ramp[k], full[k]) for k in ramp)
 
 
 def test_calibration_codes_is_how_many_codes_the_calibration_measures(lite, tmp_path, capsys,

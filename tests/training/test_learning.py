@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from rank3dgan.training import load_checkpoint, read_checkpoint, train
-from rank3dgan.training.calibration import SliderCalibration, crossing, fit_calibration
+from rank3dgan.training.calibration import SliderCalibration, crossing
 
 TINY_BASIS = dict(  # the cpu-body critic on 16^2 charts, small batches
     generator_output="basis:16",
@@ -37,7 +37,6 @@ TINY_BASIS = dict(  # the cpu-body critic on 16^2 charts, small batches
     # the fixture's run took 235 s of the suite's critical path at 32^2 (one core, the other
     # busy); at 16^2 every test below passes in a third of the time.
     chart_size=16,
-    critic_widths=(32, 64, 128),
     generator_widths=(128, 64, 32),
 )
 STEPS = 200
@@ -177,12 +176,10 @@ def test_crossing_of_a_known_curve():
     assert crossing(t, wiggly, 1.5, "low") <= 0.5
 
 
-def test_fit_calibration_maps_the_slider_onto_the_real_score_range():
-    real = torch.linspace(-1.5, 1.5, 10001)[:, None]  # real scores, uniform
-    cal, record = fit_calibration(lambda z, r: 3 * r, real, latent_dim=4, count=4, points=201)
-    # 2nd / 98th percentiles are -1.44 / 1.44; G's score 3 r reaches them at r = -0.48 / 0.48.
-    assert float(cal.low[0]) == pytest.approx(-0.48, abs=1e-3)
-    assert float(cal.high[0]) == pytest.approx(0.48, abs=1e-3)
+def test_an_older_linear_calibration_loads_as_two_knots():
+    """Checkpoints of the retired "score" scale store a linear map (low, high) only."""
+    cal = SliderCalibration.from_state({"low": torch.tensor([-0.48]), "high": torch.tensor([0.48])})
+    assert cal.scale == "score" and cal.user.tolist() == [-1.0, 1.0]
     r = torch.tensor([[-1.0], [0.3], [1.0]])
+    torch.testing.assert_close(cal.to_model(r), torch.tensor([[-0.48], [0.144], [0.48]]))
     torch.testing.assert_close(cal.to_user(cal.to_model(r)), r)
-    assert record["attributes"][0]["real_high"] == pytest.approx(1.44, abs=1e-3)

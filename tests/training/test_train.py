@@ -26,7 +26,6 @@ from rank3dgan.training import (
     read_checkpoint,
     train,
 )
-from rank3dgan.training.config import COEFFICIENT_OPTIONS_OFF
 
 QUICK = dict(
     latent_dim=8,
@@ -41,17 +40,12 @@ QUICK = dict(
     sweep_points=2,
     calibration_codes=4,  # the chart heads decode every code: 64 took 41 s of a 47 s test
 )
-WIDTHS = {  # chart size -> (G widths, D widths), a few thousand parameters
-    32: ((8, 8, 8, 8), (8, 8, 8, 8)),
-    64: ((8, 8, 8, 8, 8), (8, 8, 8, 8, 8)),
-    128: ((8, 8, 8, 8, 8, 8), (8, 8, 8, 8, 8, 8)),
-}
 
 
 def shrunk(preset: str, **extra) -> dict:
+    """A preset's overrides for a few thousand parameters: 8 channels at every resolution."""
     n = TRAIN_PRESETS[preset].chart_size
-    g, d = WIDTHS[n]
-    return dict(QUICK, generator_widths=g, critic_widths=d, **extra)
+    return dict(QUICK, generator_widths=(8,) * (n.bit_length() - 2), **extra)
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +70,6 @@ DATA_OF = {
     "cpu-face": "face",
     "paper-body64": "body",
     "paper-face128": "face",
-    "cpu-body-global-scale": "lite",
     "cpu-body-charts": "lite",
     "paper-body64-residual": "body",
 }
@@ -86,13 +79,9 @@ DATA_OF = {
 def test_preset_trains_saves_resumes_and_generates(preset, datasets, tmp_path):
     run = tmp_path / "run"
     extra = {"landmark_start_epoch": 0} if preset == "paper-body64" else {}
-    if preset == "cpu-body-global-scale":  # G predicts per-chart log-scales, D sees them
-        preset = "cpu-body"
-        extra = {"normalization": "per-mesh", "global_scale": True, "generator_output": "charts",
-                 **COEFFICIENT_OPTIONS_OFF}  # fmt: skip
-    if preset == "paper-body64-residual":  # landmark layer on deviations + mean chart, rank GP
+    if preset == "paper-body64-residual":  # landmark layer on deviations + mean chart
         preset = "paper-body64"
-        extra = {"landmark_start_epoch": 0, "normalization": "residual", "rank_gp_weight": 1.0}
+        extra = {"landmark_start_epoch": 0, "normalization": "residual"}
     if preset == "cpu-body" and not extra:
         extra["sample_every"] = 2  # one preset renders its r sweep (numba compile, seconds)
     overrides = shrunk(preset, **extra)
@@ -102,9 +91,6 @@ def test_preset_trains_saves_resumes_and_generates(preset, datasets, tmp_path):
     assert config["preset"] == preset and config["total_steps"] == 2
     records = [json.loads(line) for line in (run / "log.jsonl").read_text().splitlines()]
     assert [r["step"] for r in records if "loss/critic" in r] == [1, 2]
-    rank_gp = [r["loss/rank_gp"] for r in records if "loss/rank_gp" in r]
-    assert len(rank_gp) == (2 if extra.get("rank_gp_weight") else 0)
-    assert all(v > 0 for v in rank_gp)
     assert bool(list(run.glob("samples/*.png"))) == ("sample_every" in extra)
     train(preset, datasets[DATA_OF[preset]], run, steps=3, overrides=overrides, resume=True)
     state = read_checkpoint(run / "checkpoint-last.pt")
@@ -235,12 +221,19 @@ def test_resume_treats_fields_a_checkpoint_lacks_as_defaults(tmp_path):
         return {"preset": "cpu-body", "config": config, "dataset": {"content_hash": "abc"}}
 
     new = config_to_dict(get_preset("cpu-body"))
-    old = {k: v for k, v in new.items() if k != "rank_gp_weight"}  # written before the field
+    old = {k: v for k, v in new.items() if k != "calibration_codes"}  # written before the field
     check_resumable({"resolved": resolved(old)}, resolved(new), tmp_path / "c.pt")
-    with pytest.raises(TrainingError, match=r"rank_gp_weight: 0.0 -> 1.0"):
+    with pytest.raises(TrainingError, match=r"calibration_codes: 1024 -> 64"):
         check_resumable(
-            {"resolved": resolved(old)}, resolved({**new, "rank_gp_weight": 1.0}), tmp_path
+            {"resolved": resolved(old)}, resolved({**new, "calibration_codes": 64}), tmp_path
         )
+    # A run written before options were retired resumes when it left them off, and is refused,
+    # naming the option, when it used one.
+    retired = {**new, "rank_gp_weight": 0.0, "latent_skip": True, "minibatch_std": True}
+    check_resumable({"resolved": resolved(retired)}, resolved(new), tmp_path / "c.pt")
+    with pytest.raises(TrainingError, match="rank_gp_weight=1.0 uses a retired option"):
+        used = {**retired, "rank_gp_weight": 1.0}
+        check_resumable({"resolved": resolved(used)}, resolved(new), tmp_path / "c.pt")
 
 
 def test_dry_run_prints_the_resolved_config(datasets, tmp_path, capsys):
@@ -259,10 +252,10 @@ def test_dry_run_prints_the_resolved_config(datasets, tmp_path, capsys):
 
 
 def test_overrides_parse_values():
-    parsed = parse_overrides(["batch_size=8", "betas=0.5,0.99", "steps=none", "global-scale=true",
-                              "normalization=per-mesh", "attributes=weight"])  # fmt: skip
-    expected = {"batch_size": 8, "betas": (0.5, 0.99), "steps": None, "global_scale": True}
-    assert parsed == {**expected, "normalization": "per-mesh", "attributes": "weight"}
+    parsed = parse_overrides(["batch_size=8", "betas=0.5,0.99", "steps=none", "pairs-share-z=true",
+                              "normalization=residual", "attributes=weight"])  # fmt: skip
+    expected = {"batch_size": 8, "betas": (0.5, 0.99), "steps": None, "pairs_share_z": True}
+    assert parsed == {**expected, "normalization": "residual", "attributes": "weight"}
     with pytest.raises(TrainingError, match="KEY=VALUE"):
         parse_overrides(["oops"])
 

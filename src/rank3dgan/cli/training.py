@@ -38,15 +38,14 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from rank3dgan.training.slider import recalibrate
 
     record = recalibrate(
-        args.checkpoint, args.data, args.out, args.scale, args.overwrite, args.codes,
-        args.recentre,
-    )  # fmt: skip
+        args.checkpoint, args.data, args.out, args.overwrite, args.codes, args.recentre
+    )
     offset = record.get("coefficient_offset")
     if offset is not None:
         print(f"re-centred G: its samples' mean moved {offset['mean_vertex_shift_mm']:.2f} mm")
     reached = [f"{a['reached']:.2f}" for a in record["attributes"] if "reached" in a]
     note = f"; share of the real quantile range G reaches: {', '.join(reached)}" if reached else ""
-    print(f"wrote {record['out']} ({args.scale} scale{note})")
+    print(f"wrote {record['out']} (quantile scale{note})")
     return 0
 
 
@@ -64,7 +63,6 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     cal.add_argument("checkpoint", help="a training or exported checkpoint")
     cal.add_argument("out", help="the .pt file to write")
     cal.add_argument("--data", required=True, help="the dataset the model was trained on")
-    cal.add_argument("--scale", default="quantile", choices=("quantile", "score"))
     cal.add_argument(
         "--codes",
         type=int,

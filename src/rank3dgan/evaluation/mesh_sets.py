@@ -60,8 +60,8 @@ def pipeline(model: Any, verts: np.ndarray, batch: int) -> np.ndarray:
     out = []
     with torch.no_grad():
         for s in range(0, len(verts), batch):
-            x, log_scale = model.charts(torch.from_numpy(verts[s : s + batch]))
-            raw = model.normalizer.denormalize(x, log_scale)
+            x = model.charts(torch.from_numpy(verts[s : s + batch]))
+            raw = model.normalizer.denormalize(x)
             out.append(lift_charts(model.lift, raw).cpu().numpy())
     return np.concatenate(out).astype(np.float32)
 

@@ -18,12 +18,10 @@ from rank3dgan.models.landmarks import (
 )
 from rank3dgan.models.layers import (
     PeriodicUpsample2x,
-    ZeroMean,
     circular_conv,
     count_parameters,
     periodic_upsample2x,
     reference_init_,
-    zero_mean,
 )
 from rank3dgan.models.projection import SymmetryProjection
 
@@ -42,7 +40,6 @@ __all__ = [
     "Models",
     "PeriodicUpsample2x",
     "SymmetryProjection",
-    "ZeroMean",
     "build_models",
     "circular_conv",
     "count_parameters",
@@ -52,5 +49,4 @@ __all__ = [
     "reference_init_",
     "solve_scale_translation",
     "triplet_landmark_pixels",
-    "zero_mean",
 ]

@@ -16,7 +16,6 @@ import torch
 from torch import Tensor, nn
 
 from rank3dgan.geometry.torch_ops import sample_charts
-from rank3dgan.models.autoencoder import CoefficientAutoencoder
 from rank3dgan.models.config import GeneratorConfig
 from rank3dgan.models.generator import GeneratorOutput, checked_inputs
 from rank3dgan.models.latent_start import LatentStart, parse_start
@@ -110,19 +109,12 @@ class BasisGenerator(nn.Module):
     ``basis.meshes(c)`` and the charts are ``normalize(W mesh)``, precomputed as one affine map
     (chart_mean + c @ chart_basis), so a step costs a (B, K) x (K, K_c 3 n^2) product.
 
-    With ``config.code_size`` = D > 0 (``generator_output=decoder:D``), the MLP emits a
-    standardised D-dimensional code instead, and a frozen decoder trained on the real meshes
-    (:mod:`rank3dgan.models.autoencoder`) maps it to the K coefficients; the decoder's weights
-    are part of G's state dict.
-
     Args:
         config: ``output == "basis"``; ``basis_size`` must equal the basis's K.
         basis: the training set's basis.
         sampling: W, sparse (K_c n^2, V).
         normalize: the chart normalisation, raw charts (B, K_c, 3, n, n) -> normalised ones;
             must be affine ("dataset" or "residual").
-        autoencoder: the trained coefficient autoencoder when ``code_size`` > 0 (None: an
-            untrained one of the configured shape, for loading a checkpoint's state dict).
         start: the fitted start of ``latent_skip`` (``config.latent_start``; None: an unfitted
             one, for loading a checkpoint's state dict, whose buffers hold the fit).
     """
@@ -133,35 +125,22 @@ class BasisGenerator(nn.Module):
         basis: LinearBasis,
         sampling: Tensor,
         normalize,
-        autoencoder: CoefficientAutoencoder | None = None,
         start: LatentStart | None = None,
     ):
         super().__init__()
         if basis.size != config.basis_size:
             raise ValueError(f"basis has {basis.size} directions, config {config.basis_size}")
         self.config = config
-        self.decoder: CoefficientAutoencoder | None = None
-        if config.code_size:
-            if autoencoder is None:
-                autoencoder = CoefficientAutoencoder(
-                    basis.size, config.code_size, config.decoder_widths
-                )
-            if (autoencoder.basis_size, autoencoder.code_size) != (basis.size, config.code_size):
-                raise ValueError(
-                    f"autoencoder maps {autoencoder.basis_size} coefficients to "
-                    f"{autoencoder.code_size}, config {basis.size} to {config.code_size}"
-                )
-            self.decoder = autoencoder.eval().requires_grad_(False)
         layers: list[nn.Module] = []
         width = config.latent_dim + config.num_attributes
         for w in config.mlp_widths:
             layers += [nn.Linear(width, w), nn.ReLU()]
             width = w
-        layers.append(nn.Linear(width, config.code_size or basis.size))
+        layers.append(nn.Linear(width, basis.size))
         self.mlp = nn.Sequential(*layers)
         self.start: LatentStart | None = None
         if config.latent_skip:
-            m = min(config.latent_dim, config.code_size or basis.size)
+            m = min(config.latent_dim, basis.size)
             self.start = (
                 start
                 if start is not None
@@ -198,11 +177,10 @@ class BasisGenerator(nn.Module):
         critic reads; ``forward(z, r).coefficients`` is the same tensor), less the fitted
         ``coefficient_offset`` (:mod:`rank3dgan.training.recentre`; zero until fitted)."""
         r = checked_inputs(self.config, z, r)
-        c = self.mlp(torch.cat((z, r), dim=1))  # (B, K), or (B, D) codes with a decoder
+        c = self.mlp(torch.cat((z, r), dim=1))  # (B, K)
         if self.start is not None:  # G starts as the fitted start on the leading entries
             m = self.start.size
             c = torch.cat((c[:, :m] + self.start(z, r), c[:, m:]), dim=1)
-        c = c if self.decoder is None else self.decoder.decode(c)
         return c - self.coefficient_offset
 
     def start_path(self, z: Tensor, r: Tensor | None = None) -> Tensor | None:
@@ -215,16 +193,9 @@ class BasisGenerator(nn.Module):
             return None
         r = checked_inputs(self.config, z, r)
         s = self.start(z, r)  # (B, m)
-        c = torch.zeros(len(z), self.config.code_size or self.config.basis_size).to(s)
+        c = torch.zeros(len(z), self.config.basis_size).to(s)
         c[:, : self.start.size] = s
-        return c if self.decoder is None else self.decoder.decode(c)
-
-    def train(self, mode: bool = True):
-        """Train or eval mode; the frozen decoder stays in eval mode."""
-        super().train(mode)
-        if self.decoder is not None:
-            self.decoder.eval()
-        return self
+        return c
 
     def forward(self, z: Tensor, r: Tensor | None = None):
         """Generate.
@@ -234,13 +205,13 @@ class BasisGenerator(nn.Module):
             r: (B, A) or None when A = 0.
 
         Returns:
-            GeneratorOutput with charts (B, K_c, 3, n, n), log_scale None, verts (B, V, 3)
-            and coefficients (B, K).
+            GeneratorOutput with charts (B, K_c, 3, n, n), verts (B, V, 3) and coefficients
+            (B, K).
         """
         c = self.coefficients(z, r)  # (B, K) whitened coefficients
         charts = (c @ self.chart_basis).reshape(-1, *self.chart_mean.shape) + self.chart_mean
         verts = self.mesh_mean + torch.einsum("bk,kvc->bvc", c, self.mesh_basis)
-        return GeneratorOutput(charts, None, verts, c)
+        return GeneratorOutput(charts, verts, c)
 
 
 def sampling_components(sampling: Tensor, basis: LinearBasis, size: int) -> Tensor:

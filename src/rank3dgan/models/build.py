@@ -16,11 +16,11 @@ class Models(NamedTuple):
     """The three networks of one Rank3DGAN model."""
 
     generator: Generator
-    """G(z, r) -> charts (B, K, 3, n, n) and log-scales (B, K) or None."""
+    """G(z, r) -> charts (B, K, 3, n, n)."""
     critic: Critic
-    """D(charts[, log_scale]) -> score (B,), rank (B, A)."""
+    """D(charts) -> score (B,), rank (B, A)."""
     encoder: Encoder
-    """E(charts[, log_scale]) -> z (B, latent_dim), r (B, A)."""
+    """E(charts) -> z (B, latent_dim), r (B, A)."""
 
 
 def build_models(

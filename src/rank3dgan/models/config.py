@@ -37,12 +37,6 @@ class GeneratorConfig:
     """Weight of the sqrt(gamma) scale prior in the landmark consistency layer."""
     landmark_start_epoch: int | None = 50
     """Epoch from which the landmark consistency layer is active; None removes the layer."""
-    global_scale: bool = False
-    """Also output per-chart log-scales (B, K), so global size (e.g. height) is learnable
-    under per-mesh chart normalisation; the critic then sees them as extra input channels."""
-    zero_mean: bool = True
-    """End with the zero-mean layer (reference). Off when real charts keep their per-mesh
-    offsets, as under dataset-level normalisation (docs/architecture.md)."""
 
     output: str = "charts"
     """What G makes: "charts" (the reference's convolutional chart generator) or "basis"
@@ -55,17 +49,10 @@ class GeneratorConfig:
     latent_skip: bool = False
     """Basis output: add z's first m = min(latent_dim, basis_size) entries to the MLP's first
     m coefficients, so G starts as the Gaussian on the leading whitened coefficients (the
-    data's own mean and covariance there) and the GAN learns the rest (with a decoder: on
-    its standardised codes)."""
+    data's own mean and covariance there) and the GAN learns the rest."""
     latent_start: str = "gaussian"
     """With ``latent_skip``: the fixed map of z the MLP's output is added to, "gaussian",
-    "marginals", "conditional" or "mixture:N" (:mod:`rank3dgan.models.latent_start`)."""
-    code_size: int = 0
-    """Basis output: D > 0 makes the MLP emit a D-dimensional code that a frozen decoder,
-    trained on the real meshes first, maps to the basis coefficients (0: G emits the
-    coefficients; see :mod:`rank3dgan.models.autoencoder`)."""
-    decoder_widths: tuple[int, ...] = (256, 256)
-    """Hidden widths of the decoder's (and its encoder's) MLP (``code_size`` > 0)."""
+    "marginals" or "conditional:N" (:mod:`rank3dgan.models.latent_start`)."""
 
     def __post_init__(self) -> None:
         _check_sizes(self.chart_size, self.widths, "generator")
@@ -73,19 +60,12 @@ class GeneratorConfig:
             raise ValueError(f"output must be 'charts' or 'basis', got {self.output!r}")
         if self.output == "basis" and self.basis_size < 1:
             raise ValueError(f"basis_size must be >= 1, got {self.basis_size}")
-        if self.code_size and (
-            self.output != "basis" or not 1 <= self.code_size <= self.basis_size
-        ):
-            raise ValueError(
-                f"code_size needs basis output and must be in [1, basis_size {self.basis_size}], "
-                f"got {self.code_size} with output {self.output!r}"
-            )
         if self.latent_skip and self.output != "basis":
             raise ValueError(f"latent_skip needs basis output, got output {self.output!r}")
         if parse_start(self.latent_start)[0] != "gaussian":
             if not self.latent_skip:
                 raise ValueError(f"latent_start {self.latent_start!r} needs latent_skip")
-            m = min(self.latent_dim, self.code_size or self.basis_size)
+            m = min(self.latent_dim, self.basis_size)
             if self.latent_dim < m + spare_latents(self.latent_start):
                 raise ValueError(
                     f"latent_start {self.latent_start!r} reads z[:, {m}] as its selector; "
@@ -104,7 +84,7 @@ class CriticConfig:
     """Critic D(x) -> (WGAN score (B,), rank scores (B, A)); also the encoder's body."""
 
     num_charts: int = 16
-    """K, charts per mesh; the input has 3K channels (+K log-scale channels if global_scale)."""
+    """K, charts per mesh; the input has 3K channels."""
     chart_size: int = 64
     """n, chart resolution; a power of two >= 4."""
     num_attributes: int = 1
@@ -117,8 +97,6 @@ class CriticConfig:
     """3x3 convolutions at 4x4 before the 4x4 valid convolution (reference 1)."""
     negative_slope: float = 0.2
     """Slope of the LeakyReLU."""
-    global_scale: bool = False
-    """Take per-chart log-scales (B, K) as K constant extra input channels."""
 
     def __post_init__(self) -> None:
         _check_sizes(self.chart_size, self.widths, "critic")
@@ -142,7 +120,7 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         g, d = self.generator, self.critic
-        for name in ("num_charts", "chart_size", "num_attributes", "global_scale"):
+        for name in ("num_charts", "chart_size", "num_attributes"):
             if getattr(g, name) != getattr(d, name):
                 raise ValueError(
                     f"generator and critic disagree on {name}: {getattr(g, name)} vs "

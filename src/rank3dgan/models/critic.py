@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import torch
 from torch import Tensor, nn
 
 from rank3dgan.models.config import CriticConfig
@@ -27,7 +26,7 @@ class CriticOutput(NamedTuple):
 
 
 class CriticBody(nn.Module):
-    """Shared convolutional trunk: charts (and log-scales) -> feature (B, w_last).
+    """Shared convolutional trunk: charts -> feature (B, w_last).
 
     Args:
         config: architecture.
@@ -37,9 +36,9 @@ class CriticBody(nn.Module):
         super().__init__()
         self.config = config
         w = config.widths
-        in_channels = 3 * config.num_charts + (config.num_charts if config.global_scale else 0)
         slope = config.negative_slope
-        layers: list[nn.Module] = [circular_conv(in_channels, w[0], 1), nn.LeakyReLU(slope)]
+        layers: list[nn.Module] = [circular_conv(3 * config.num_charts, w[0], 1)]
+        layers.append(nn.LeakyReLU(slope))
         for a, b in zip(w[:-1], w[1:], strict=True):
             for _ in range(config.convs_per_block - 1):
                 layers += [circular_conv(a, a), nn.LeakyReLU(slope)]
@@ -50,13 +49,11 @@ class CriticBody(nn.Module):
         layers += [nn.Conv2d(w[-1], w[-1], 4), nn.LeakyReLU(slope), nn.Flatten()]
         self.layers = nn.Sequential(*layers)
 
-    def forward(self, charts: Tensor, log_scale: Tensor | None = None) -> Tensor:
+    def forward(self, charts: Tensor) -> Tensor:
         """Compute the shared feature.
 
         Args:
             charts: shape (B, K, 3, n, n) or (B, 3K, n, n).
-            log_scale: per-chart log-scales, shape (B, K); required iff the config has
-                ``global_scale``.
 
         Returns:
             Feature, shape (B, w_last).
@@ -69,13 +66,6 @@ class CriticBody(nn.Module):
                 f"expected charts (B, {cfg.num_charts}, 3, {n}, {n}) or "
                 f"(B, {3 * cfg.num_charts}, {n}, {n}), got {tuple(charts.shape)}"
             )
-        if cfg.global_scale != (log_scale is not None):
-            raise ValueError(
-                "log_scale must be given exactly when the critic config has global_scale=True"
-            )
-        if log_scale is not None:
-            planes = log_scale[:, :, None, None].expand(-1, -1, n, n)  # (B, K, n, n)
-            x = torch.cat((x, planes.to(x.dtype)), dim=1)  # (B, 4K, n, n)
         return self.layers(x)
 
 
@@ -94,17 +84,16 @@ class Critic(nn.Module):
         self.rank_head = nn.Linear(config.feature_dim, config.num_attributes)
         reference_init_(self)
 
-    def forward(self, charts: Tensor, log_scale: Tensor | None = None) -> CriticOutput:
+    def forward(self, charts: Tensor) -> CriticOutput:
         """Score charts.
 
         Args:
             charts: shape (B, K, 3, n, n) or (B, 3K, n, n).
-            log_scale: shape (B, K) when the config has ``global_scale``.
 
         Returns:
             score (B,) and rank (B, A).
         """
-        feature = self.body(charts, log_scale)  # (B, F)
+        feature = self.body(charts)  # (B, F)
         return CriticOutput(self.score_head(feature)[:, 0], self.rank_head(feature))
 
 
@@ -124,15 +113,14 @@ class Encoder(nn.Module):
         self.head = nn.Linear(config.feature_dim, latent_dim + config.num_attributes)
         reference_init_(self)
 
-    def forward(self, charts: Tensor, log_scale: Tensor | None = None) -> tuple[Tensor, Tensor]:
+    def forward(self, charts: Tensor) -> tuple[Tensor, Tensor]:
         """Encode charts.
 
         Args:
             charts: shape (B, K, 3, n, n) or (B, 3K, n, n).
-            log_scale: shape (B, K) when the config has ``global_scale``.
 
         Returns:
             z (B, latent_dim) and r (B, A), unconstrained (r is not clipped to [-1, 1]).
         """
-        out = self.head(self.body(charts, log_scale))  # (B, latent_dim + A)
+        out = self.head(self.body(charts))  # (B, latent_dim + A)
         return out[:, : self.latent_dim], out[:, self.latent_dim :]

@@ -1,7 +1,7 @@
 """Generator G(z, r) of Rank3DGAN (docs/architecture.md; as in the paper's reference code).
 
 Linear(latent + A -> 4*4*w0) -> w0 x 4 x 4 -> [3x3 conv] x base_convs -> blocks
-[up x2, conv, conv] -> 1x1 conv to 3K -> projection -> landmark consistency -> zero-mean (optional).
+[up x2, conv, conv] -> 1x1 conv to 3K -> projection -> landmark consistency.
 ReLU everywhere, no normalisation layers, every 3x3 conv circular.
 """
 
@@ -14,12 +14,7 @@ from torch import Tensor, nn
 
 from rank3dgan.models.config import GeneratorConfig
 from rank3dgan.models.landmarks import LandmarkConsistency, LandmarkStructure
-from rank3dgan.models.layers import (
-    PeriodicUpsample2x,
-    ZeroMean,
-    circular_conv,
-    reference_init_,
-)
+from rank3dgan.models.layers import PeriodicUpsample2x, circular_conv, reference_init_
 from rank3dgan.models.projection import SymmetryProjection
 
 
@@ -27,9 +22,7 @@ class GeneratorOutput(NamedTuple):
     """What G returns."""
 
     charts: Tensor
-    """Generated charts, shape (B, K, 3, n, n): invariant, landmark-consistent, zero-mean."""
-    log_scale: Tensor | None
-    """Per-chart log-scale, shape (B, K), when the config has ``global_scale``; else None."""
+    """Generated charts, shape (B, K, 3, n, n): invariant and landmark-consistent."""
     verts: Tensor | None = None
     """The mesh itself, shape (B, V, 3) in metres, when G makes one (basis output); else None
     (the mesh comes from the charts through the lift)."""
@@ -61,7 +54,7 @@ class Generator(nn.Module):
         structure: landmark structure of the K charts; required unless
             ``config.landmark_start_epoch`` is None.
         chart_std: data per-chart std sigma_k, shape (K,), for the landmark layer's scale prior;
-            ones when None. With ``global_scale`` the prior uses ``chart_std * exp(log_scale)``.
+            ones when None.
         chart_offset: what to add to the output charts, shape (K, 3, n, n), so that they are
             a per-chart affine image of the mesh, which the landmark layer assumes: the
             normalised mean chart under residual normalisation (G makes deviations from it);
@@ -92,7 +85,6 @@ class Generator(nn.Module):
             blocks.append(nn.Sequential(*layers))
         self.blocks = nn.Sequential(*blocks)
         self.to_charts = circular_conv(w[-1], 3 * config.num_charts, kernel_size=1)
-        self.log_scale_head = nn.Linear(w[0], config.num_charts) if config.global_scale else None
         self.projection = SymmetryProjection(config.chart_kind, config.projection)
         self.landmarks: LandmarkConsistency | None = None
         if config.landmark_start_epoch is not None:
@@ -108,7 +100,6 @@ class Generator(nn.Module):
             self.landmarks = LandmarkConsistency(
                 structure, config.landmark_gamma, chart_std, config.landmark_start_epoch
             )
-        self.zero_mean = ZeroMean() if config.zero_mean else nn.Identity()
         if chart_offset is not None:
             n = config.chart_size
             if tuple(chart_offset.shape) != (config.num_charts, 3, n, n):
@@ -134,25 +125,19 @@ class Generator(nn.Module):
             r: attribute values in [-1, 1], shape (B, A); may be None when A = 0.
 
         Returns:
-            charts (B, K, 3, n, n) and log_scale (B, K) or None.
+            charts (B, K, 3, n, n) (no mesh: ``verts`` and ``coefficients`` are None).
         """
         cfg = self.config
         r = checked_inputs(cfg, z, r)
         h = torch.relu(self.linear(torch.cat((z, r), dim=1)))  # (B, 16 w0)
         h = self.base(h.reshape(-1, cfg.widths[0], 4, 4))  # (B, w0, 4, 4)
-        log_scale = None
-        chart_std = None
-        if self.log_scale_head is not None:
-            log_scale = self.log_scale_head(h.mean(dim=(2, 3)))  # (B, K)
         h = self.blocks(h)  # (B, w_last, n, n)
         n = cfg.chart_size
         charts = self.to_charts(h).reshape(-1, cfg.num_charts, 3, n, n)  # (B, K, 3, n, n)
         charts = self.projection(charts)
         if self.landmarks is not None:
-            if log_scale is not None:
-                chart_std = self.landmarks.chart_std * torch.exp(log_scale)  # (B, K)
             if self.chart_offset is None:
-                charts = self.landmarks(charts, chart_std)
+                charts = self.landmarks(charts)
             else:
-                charts = self.landmarks(charts + self.chart_offset, chart_std) - self.chart_offset
-        return GeneratorOutput(self.zero_mean(charts), log_scale)
+                charts = self.landmarks(charts + self.chart_offset) - self.chart_offset
+        return GeneratorOutput(charts)

@@ -1,6 +1,6 @@
 """Where a basis generator starts: the fixed map its latent skip adds to the MLP's output.
 
-With ``latent_skip``, G's leading m whitened coefficients (or decoder codes) are
+With ``latent_skip``, G's leading m whitened coefficients are
 ``start(z, r) + MLP(z, r)``, so before any training G already samples a distribution fitted to
 the real coefficients and the GAN learns the correction. The starts:
 
@@ -11,28 +11,15 @@ the real coefficients and the GAN learns the correction. The starts:
 - ``marginals``: each coefficient through the real data's own quantile function,
   ``start(z)_k = Q_k(Phi(z_k))`` (piecewise linear between ``levels`` quantiles): smooth in z,
   bounded by the data's range, the data's marginal shapes (anny-face: 2.5x).
-- ``conditional``: the real coefficients' least-squares line on the attributes' real scores
-  s (their linear scorer's, standardised), plus each residual through its real quantile
-  function: ``start(z, r) = a + S(u) B + Q_res(Phi(z))``, S the training scores' quantile
-  function at ``u = (r + 1) / 2`` (clipped to [0.02, 0.98], as the quantile loss clips it;
-  linear between 129 levels, each a real mesh's score, so r = 0 starts at the median mesh).
-  The scorer is linear in the coefficients, so the start's score at r is exactly the real
-  score at quantile u: G starts with the slider the quantile loss asks for, and where the
-  real scores are two-humped (anny's gender, whose phenotype has no meshes between the
-  humps) S jumps across the gap, so the line's middle is not a mesh nobody made. z only
-  spreads the meshes around the line. Where the attributes move the mesh non-linearly the
-  line is not enough (anny-face with age, gender and fat: its random draws sit 2.6x as far
-  from the nearest real face as held-out faces do).
-- ``conditional:N``: a Gaussian mixture of N full-covariance components fitted to the
-  coefficients and the standardised scores together, drawn from exactly at the scores S(u):
-  the component by its posterior given S(u) (the spare latent ``z[:, m]`` picks it through
-  Phi), then the component's conditional Gaussian of the coefficients given S(u). Its
-  draws follow the data's clusters and move between them as r does.
-- ``mixture:N``: a Gaussian mixture of N full-covariance components (scikit-learn's EM) on
-  the coefficients; the spare latent entry ``z[:, m]`` picks the component through Phi and
-  ``z[:, :m]`` is the draw within it, ``mean_j + L_j z``. Smooth within a component,
-  piecewise in ``z[:, m]`` (anny-face: 1.2x). A mixture's G must carry r across its
-  clusters, which it does poorly where an attribute is what splits them.
+- ``conditional:N``: a Gaussian mixture of N full-covariance components (scikit-learn's EM)
+  fitted to the coefficients and the attributes' real scores s (their linear scorer's,
+  standardised) together, drawn from exactly at the scores S(u), S the training scores'
+  quantile function at ``u = (r + 1) / 2`` (clipped to [0.02, 0.98], as the quantile loss
+  clips it; 129 levels, each a real mesh's score, so r = 0 starts at the median mesh and a
+  two-humped score jumps across its gap): the component by its posterior given S(u) (the
+  spare latent ``z[:, m]`` picks it through Phi), then the component's conditional Gaussian
+  of the coefficients given S(u). Its draws follow the data's clusters and move between them
+  as r does, so G starts with the slider the quantile loss asks for.
 
 The fitted numbers are buffers, so they travel in G's state dict.
 """
@@ -45,7 +32,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-START_KINDS = ("gaussian", "marginals", "conditional", "mixture")
+START_KINDS = ("gaussian", "marginals", "conditional")
 MARGINAL_LEVELS = 129
 """Quantiles per coefficient of the ``marginals`` start (about 20 training meshes a bin for
 the lite body)."""
@@ -55,20 +42,15 @@ loss."""
 
 
 def parse_start(text: str) -> tuple[str, int]:
-    """``"gaussian"`` / ``"marginals"`` / ``"conditional[:N]"`` / ``"mixture:N"`` -> (kind,
-    N or 0): N mixture components (for ``conditional``, of the coefficients and scores
-    together; 0: the line and the residuals' marginals).
+    """``"gaussian"`` / ``"marginals"`` / ``"conditional:N"`` -> (kind, N or 0): N mixture
+    components of the coefficients and scores together.
 
     Raises:
         ValueError: anything else.
     """
     kind, sep, count = text.partition(":")
-    takes_count = kind in ("mixture", "conditional")
-    if kind not in START_KINDS or (kind == "mixture" and not sep) or (sep and not takes_count):
-        raise ValueError(
-            "latent_start must be gaussian, marginals, conditional, conditional:N or "
-            f"mixture:N, got {text!r}"
-        )
+    if kind not in START_KINDS or bool(sep) != (kind == "conditional"):
+        raise ValueError(f"latent_start must be gaussian, marginals or conditional:N, got {text!r}")
     if not sep:
         return kind, 0
     try:
@@ -81,7 +63,7 @@ def parse_start(text: str) -> tuple[str, int]:
 
 
 def spare_latents(text: str) -> int:
-    """Latent entries the start needs beyond the m it maps (1 for a mixture's selector)."""
+    """Latent entries the start needs beyond the m it maps (1 for the mixture's selector)."""
     return 1 if parse_start(text)[1] > 0 else 0
 
 
@@ -115,31 +97,12 @@ def quantile_map(u: Tensor, quantiles: Tensor) -> Tensor:
     return low + w * (high - low)
 
 
-def mixture_map(z: Tensor, selector: Tensor, cumulative: Tensor, means: Tensor,
-                cholesky: Tensor) -> Tensor:  # fmt: skip
-    """Gaussian-mixture draws from standard normal inputs.
-
-    Args:
-        z: (B, m) standard normal, the draw within the component.
-        selector: (B,) standard normal; the component is the j with
-            cumulative[j-1] <= Phi(selector) < cumulative[j].
-        cumulative: (N,) cumulative component weights (the last is 1).
-        means: (N, m).
-        cholesky: (N, m, m) lower Cholesky factors of the component covariances.
-
-    Returns:
-        (B, m): ``means[j] + cholesky[j] @ z``.
-    """
-    j = torch.searchsorted(cumulative, _phi(selector).contiguous()).clamp(max=len(means) - 1)
-    return means[j] + torch.einsum("bij,bj->bi", cholesky[j], z)
-
-
 class LatentStart(nn.Module):
     """The start map z (B, latent_dim) -> (B, m); its fitted numbers are buffers.
 
     Args:
-        kind: ``gaussian``, ``marginals``, ``conditional[:N]`` or ``mixture:N``.
-        size: m, the coefficients (or codes) it starts.
+        kind: ``gaussian``, ``marginals`` or ``conditional:N``.
+        size: m, the coefficients it starts.
         attributes: A, the columns of r (``conditional``).
     """
 
@@ -149,23 +112,18 @@ class LatentStart(nn.Module):
         self.size = size
         self.attributes = attributes
         n, a = self.components, attributes
-        if self.kind == "conditional":
-            # The standardised real scores' quantiles, (A, levels); until fitted a line.
-            ramp = torch.linspace(-1.7, 1.7, MARGINAL_LEVELS)
-            self.register_buffer("score_levels", ramp.repeat(a, 1))
-        if self.kind == "conditional" and not n:
-            self.register_buffer("intercept", torch.zeros(size))
-            self.register_buffer("slope", torch.zeros(a, size))
-        if self.kind == "marginals" or (self.kind == "conditional" and not n):
+        if self.kind == "marginals":
             levels = torch.linspace(0, 1, MARGINAL_LEVELS)[:, None]
             # Until fitted (or loaded): the standard normal's own quantiles, i.e. ~identity.
             normal = torch.special.ndtri(levels.clamp(1e-3, 1 - 1e-3)).expand(-1, size)
             self.register_buffer("quantiles", normal.contiguous().clone())
-        elif n:
+        if self.kind == "conditional":
+            # The standardised real scores' quantiles, (A, levels); until fitted a line.
+            ramp = torch.linspace(-1.7, 1.7, MARGINAL_LEVELS)
+            self.register_buffer("score_levels", ramp.repeat(a, 1))
             self.register_buffer("cumulative", torch.arange(1, n + 1, dtype=torch.float32) / n)
             self.register_buffer("means", torch.zeros(n, size))
             self.register_buffer("cholesky", torch.eye(size).repeat(n, 1, 1))
-        if self.kind == "conditional" and n:
             # Per component: the scores' mean, precision and log-determinant (the posterior
             # given the scores) and the gain of the coefficients' conditional mean on them.
             self.register_buffer("score_means", torch.zeros(n, a))
@@ -174,20 +132,13 @@ class LatentStart(nn.Module):
             self.register_buffer("gain", torch.zeros(n, a, size))
 
     def forward(self, z: Tensor, r: Tensor | None = None) -> Tensor:
-        """z (B, latent_dim), r (B, A) -> (B, m); the mixture also reads ``z[:, m]``, the
-        conditional start reads r (None: every attribute at its median, r = 0)."""
+        """z (B, latent_dim), r (B, A) -> (B, m); the conditional start also reads
+        ``z[:, m]`` and r (None: every attribute at its median, r = 0)."""
         m = self.size
         if self.kind == "marginals":
             return marginal_map(z[:, :m], self.quantiles)
-        if self.kind == "conditional" and self.components:
-            return self._conditional_mixture(z, self.scores_at(r, len(z)))
         if self.kind == "conditional":
-            line = self.intercept
-            if self.attributes:
-                line = line + self.scores_at(r, len(z)) @ self.slope
-            return line + self._spread(z)
-        if self.kind == "mixture":
-            return self._spread(z)
+            return self._conditional_mixture(z, self.scores_at(r, len(z)))
         return z[:, :m]
 
     def scores_at(self, r: Tensor | None, batch: int) -> Tensor:
@@ -221,19 +172,12 @@ class LatentStart(nn.Module):
         mean = self.means[j] + torch.einsum("ba,bam->bm", d, self.gain[j])
         return mean + torch.einsum("bij,bj->bi", self.cholesky[j], z[:, :m])
 
-    def _spread(self, z: Tensor) -> Tensor:
-        """The fitted mixture's (N > 0) or marginals' draw from z, (B, m)."""
-        m = self.size
-        if self.components:
-            return mixture_map(z[:, :m], z[:, m], self.cumulative, self.means, self.cholesky)
-        return marginal_map(z[:, :m], self.quantiles)
-
     @torch.no_grad()
     def fit(self, values: Tensor, seed: int = 0, scores: Tensor | None = None) -> LatentStart:
-        """Fit to the real coefficients (or codes) of the training meshes.
+        """Fit to the real coefficients of the training meshes.
 
         Args:
-            values: (N, m) whitened coefficients / codes.
+            values: (N, m) whitened coefficients.
             seed: the mixture's initialisation.
             scores: (N, A) the meshes' attribute scores, on any linear scale (the run's
                 real-data scorer's; ``conditional``, required there when A > 0).
@@ -247,38 +191,29 @@ class LatentStart(nn.Module):
         if values.ndim != 2 or values.shape[1] != self.size:
             raise ValueError(f"start of {self.size} coefficients got values {tuple(values.shape)}")
         x = values.detach().double().cpu()
-        if self.kind == "conditional":
-            design = torch.ones(len(x), 1 + self.attributes, dtype=torch.float64)
-            if self.attributes:
-                if scores is None or tuple(scores.shape) != (len(x), self.attributes):
-                    raise ValueError(
-                        f"the conditional start needs ({len(x)}, {self.attributes}) attribute "
-                        f"scores, got {None if scores is None else tuple(scores.shape)}"
-                    )
-                s = scores.detach().double().cpu()
-                s = (s - s.mean(0)) / s.std(0).clamp_min(1e-12)
-                design[:, 1:] = s
-                levels = torch.linspace(0, 1, MARGINAL_LEVELS, dtype=torch.float64)
-                # Each level a real mesh's score (the nearest rank): with two humps, the
-                # median by interpolation is the middle of the gap, a score no mesh has, and
-                # r = 0 would start G there (anny-face's gender, age and fat).
-                nearest = torch.quantile(s, levels, dim=0, interpolation="nearest")
-                self.score_levels.copy_(nearest.T.float())
-            if self.components:
-                return self._fit_conditional_mixture(x, design[:, 1:], seed)
-            coef = torch.linalg.lstsq(design, x).solution  # (1 + A, m)
-            self.intercept.copy_(coef[0].float())
-            self.slope.copy_(coef[1:].float())
-            x = x - design @ coef  # residuals around the line
-        if not self.components and self.kind in ("marginals", "conditional"):
+        if self.kind == "marginals":
             if len(x) < 2:
                 raise ValueError("the marginals start needs at least 2 training meshes")
             levels = torch.linspace(0, 1, MARGINAL_LEVELS, dtype=torch.float64)
             self.quantiles.copy_(torch.quantile(x, levels, dim=0).float())
-        elif self.components:
-            gm = _mixture(x, self.components, seed)
-            self._store_mixture(gm.weights_, gm.means_, gm.covariances_)
-        return self
+        if self.kind != "conditional":
+            return self
+        s = torch.zeros(len(x), self.attributes, dtype=torch.float64)
+        if self.attributes:
+            if scores is None or tuple(scores.shape) != (len(x), self.attributes):
+                raise ValueError(
+                    f"the conditional start needs ({len(x)}, {self.attributes}) attribute "
+                    f"scores, got {None if scores is None else tuple(scores.shape)}"
+                )
+            s = scores.detach().double().cpu()
+            s = (s - s.mean(0)) / s.std(0).clamp_min(1e-12)
+            levels = torch.linspace(0, 1, MARGINAL_LEVELS, dtype=torch.float64)
+            # Each level a real mesh's score (the nearest rank): with two humps, the median
+            # by interpolation is the middle of the gap, a score no mesh has, and r = 0
+            # would start G there (anny-face's gender, age and fat).
+            nearest = torch.quantile(s, levels, dim=0, interpolation="nearest")
+            self.score_levels.copy_(nearest.T.float())
+        return self._fit_conditional_mixture(x, s, seed)
 
     def _store_mixture(self, weights, means, covariances) -> np.ndarray:
         """Store components (heaviest first) as cumulative weights, means and Cholesky

@@ -66,25 +66,6 @@ class PeriodicUpsample2x(nn.Module):
         return periodic_upsample2x(x)
 
 
-def zero_mean(charts: Tensor) -> Tensor:
-    """Subtract each chart channel's spatial mean (the paper's zero-mean layer).
-
-    Args:
-        charts: shape (..., H, W), e.g. (B, K, 3, H, W) or (B, 3K, H, W).
-
-    Returns:
-        Charts of the same shape whose every (H, W) slice has mean 0.
-    """
-    return charts - charts.mean(dim=(-2, -1), keepdim=True)
-
-
-class ZeroMean(nn.Module):
-    """Module form of :func:`zero_mean`: (..., H, W) -> (..., H, W)."""
-
-    def forward(self, charts: Tensor) -> Tensor:
-        return zero_mean(charts)
-
-
 def reference_init_(module: nn.Module) -> None:
     """Initialise like the reference (tflib): uniform weights with a given std, zero biases.
 

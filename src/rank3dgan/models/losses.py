@@ -107,15 +107,14 @@ def gradient_penalty(
 
     Args:
         critic: maps the interpolated inputs (positional, in the order given) to scores (B,)
-            or (B, 1), e.g. ``lambda x, s: D(x, s).score``.
-        real: real inputs, each of shape (B, ...), e.g. charts (B, K, 3, n, n) and log-scales
-            (B, K); a single tensor or a sequence.
+            or (B, 1), e.g. ``lambda x: D(x).score``.
+        real: real inputs, each of shape (B, ...), e.g. charts (B, K, 3, n, n); a single
+            tensor or a sequence.
         fake: generated inputs, same structure and shapes as ``real``.
         weight: lambda (reference 10).
         alpha: interpolation weights, shape (B,); drawn uniformly when None.
-        target: the gradient norm aimed at: 1 for the WGAN critic, 0 for a smoothness penalty
-            (e.g. on the rank head, so that its score cannot rise along directions the real
-            meshes never vary in).
+        target: the gradient norm aimed at: 1 for the WGAN critic, 0 for R1's penalty at the
+            real inputs (:func:`r1_penalty`).
 
     Returns:
         Scalar penalty, already multiplied by ``weight``.

@@ -1,10 +1,10 @@
 """The slider calibration a trained model applies: the user's r in [-1, 1] -> the r G was
-trained on, per attribute a monotone piecewise-linear map through knots (fitted after training
-by :func:`rank3dgan.training.calibration.fit_calibration` or, on the real data's quantile
-scale, :func:`rank3dgan.training.calibration.fit_quantile_calibration`).
+trained on, per attribute a monotone piecewise-linear map through knots (fitted after training,
+on the real data's quantile scale, by
+:func:`rank3dgan.training.calibration.fit_quantile_calibration`).
 
-Older, linear calibrations are the two-knot case (``low`` at r = -1, ``high`` at r = +1)
-and load as such.
+Older, linear calibrations onto the critic's score range (the retired "score" scale) are the
+two-knot case (``low`` at r = -1, ``high`` at r = +1) and load as such.
 """
 
 from __future__ import annotations
@@ -84,9 +84,10 @@ class SliderCalibration:
     model: Tensor | None = None
     """G's r at the knots, shape (A, U), strictly increasing per row (None: low, high)."""
     scale: str = "score"
-    """What the user's r means: "score" (a linear map onto where G's rank score spans the real
-    2nd-98th percentiles) or "quantile" (r = R puts the attribute at the real data's quantile
-    (R + 1) / 2, as the model's scorer measures it)."""
+    """What the user's r means: "quantile" (r = R puts the attribute at the real data's quantile
+    (R + 1) / 2, as the model's scorer measures it; what training fits) or, in older
+    checkpoints, "score" (a linear map onto where G's rank score spans the real 2nd-98th
+    percentiles)."""
 
     def __post_init__(self) -> None:
         if self.user is None or self.model is None:

@@ -142,7 +142,6 @@ OPTIONAL_KEYS = (
     "calibration",
     "calibration_record",
     "scorer",
-    "decoder_fit",
     "coefficient_offset",
     "coefficient_offset_record",
 )

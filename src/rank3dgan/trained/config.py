@@ -5,7 +5,9 @@ rebuilds the model from it: generation, evaluation and the viewer read it withou
 loop. Each field carries a docstring right below it; ``rank3dgan train --help`` lists them. The
 number of charts K and of attributes A are not fields: they come from the dataset's structure
 and from ``attributes``. The presets and ``--set`` parsing are in
-:mod:`rank3dgan.training.config`; :func:`apply_overrides` coerces the values.
+:mod:`rank3dgan.training.config`; :func:`apply_overrides` coerces the values, and
+:mod:`rank3dgan.trained.retired` says what a stored configuration may still name of the options
+that are gone.
 """
 
 from __future__ import annotations
@@ -17,13 +19,10 @@ from typing import Any
 
 from rank3dgan.models.config import CriticConfig, GeneratorConfig, ModelConfig, model_config
 from rank3dgan.models.latent_start import parse_start
+from rank3dgan.trained.errors import TrainingError
+from rank3dgan.trained.retired import retire, retire_model_fields
 
-
-class TrainingError(ValueError):
-    """A training request that cannot run as given; the message names the fix."""
-
-
-NORMALIZATIONS = ("dataset", "residual", "per-mesh")
+NORMALIZATIONS = ("dataset", "residual")
 ADVERSARIAL_LOSSES = ("wgan-gp", "non-saturating")
 
 
@@ -39,62 +38,40 @@ class TrainConfig:
     chart_size: int | None = None
     """n, chart resolution (a power of two); None takes the dataset's chart size."""
     generator_widths: tuple[int, ...] = (1536, 768, 384, 192, 96)
-    """G channels at 4x4, 8x8, ..., n x n (log2(n/4) + 1 entries)."""
-    critic_widths: tuple[int, ...] = (96, 192, 384, 768, 1536)
-    """D (and E) channels at n x n, ..., 4x4."""
+    """G channels at 4x4, 8x8, ..., n x n (log2(n/4) + 1 entries); D and E use them reversed,
+    n x n to 4x4, as the paper's networks do."""
     latent_dim: int = 128
     """Dimension of z ~ N(0, I)."""
     generator_output: str = "charts"
-    """What G makes: "charts" (the reference's convolutional generator), "basis:K" (an MLP
+    """What G makes: "charts" (the reference's convolutional generator) or "basis:K" (an MLP
     emits K coefficients of a PCA basis of the training meshes, stored in the checkpoint;
     charts = normalise(W (mean + B c)), so the critic, the FCN and mean-FID still see charts,
-    and the mesh comes out exactly, without the lift) or "decoder:D" (the MLP emits a D-number
-    code; a decoder trained on the real meshes' coefficients before the GAN, then frozen, maps
-    it onto the curved sheet the data lie on, in a basis of ``decoder_basis_size``
-    directions: :mod:`rank3dgan.models.autoencoder`)."""
-    decoder_basis_size: int = 64
-    """K, basis directions under generator_output decoder:D."""
-    decoder_widths: tuple[int, ...] = (256, 256)
-    """Hidden widths of the decoder and its encoder (generator_output decoder:D)."""
-    decoder_steps: int = 3000
-    """Adam steps that train the autoencoder before the GAN (generator_output decoder:D;
-    about 20 s on one thread for the lite body)."""
+    and the mesh comes out exactly, without the lift)."""
     mlp_widths: tuple[int, ...] = (256, 256)
-    """Hidden widths of the basis generator's MLP (generator_output basis:K)."""
-    latent_skip: bool = False
-    """Basis generator: coefficients = z[:m] + MLP(z, r) with m = min(latent_dim, K), so G
-    starts as the Gaussian on the leading whitened coefficients (the data's mean and
-    covariance there) and the GAN learns the rest."""
-    latent_start: str = "gaussian"
-    """With ``latent_skip``, what G starts as (the fixed map of z the MLP's output is added
-    to; :mod:`rank3dgan.models.latent_start`): "gaussian" (z itself: the data's mean and
-    covariance), "marginals" (each coefficient through the real data's quantile function:
-    bounded, the data's marginal shapes), "conditional" (the real coefficients' line on the
-    attributes' real scores, read at the real score of quantile u = (r + 1) / 2, plus the
-    residuals' marginals: G starts with the slider), "conditional:N" (a Gaussian mixture of
-    N components on the coefficients and the scores together, drawn from given the scores at
-    u: where the attributes split the data into clusters, r picks the cluster) or
-    "mixture:N" (a Gaussian mixture of N components fitted to the real coefficients; z[:, m]
-    picks the component). Without latent_skip there is no start, and this field is not
-    used."""
+    """Hidden widths of the MLPs on basis coefficients: the basis generator's and the
+    coefficient critic's."""
+    latent_start: str = "none"
+    """What a basis G starts as on its leading m = min(latent_dim, K) whitened coefficients, a
+    fixed map of z that the MLP's output is added to: "none" (no start, the MLP alone),
+    "gaussian" (z itself: the data's mean and covariance there), "marginals" (each coefficient
+    through the real data's quantile function: bounded, the data's marginal shapes) or
+    "conditional:N" (a Gaussian mixture of N components on the coefficients and the
+    attributes' real scores together, drawn from given the real score at quantile
+    u = (r + 1) / 2: G starts with the slider, and where the attributes split the data into
+    clusters r picks the cluster). See :mod:`rank3dgan.models.latent_start`."""
     calibrate: bool = False
-    """Map the user's r in [-1, 1] onto the range of r where the median rank score of G(z, r)
-    lies between the real training meshes' 2nd and 98th percentile scores (fitted after the
-    GAN phase, stored in the checkpoint, applied by generate, edit, evaluate and the viewer),
-    so that the slider spans the data's range and no further."""
+    """Map the user's r in [-1, 1] onto the real data's quantile scale after the GAN phase, so
+    that the slider spans the data's range and no further (stored in the checkpoint, applied by
+    generate, edit, evaluate and the viewer). r = R puts the median sample at the real training
+    meshes' quantile 0.04 + 0.92 (R + 1) / 2 of the attribute, as a linear ranker fitted on the
+    training pairs scores it; encode, edit and transfer then read r* from that scorer
+    (:mod:`rank3dgan.trained.editing`)."""
     recentre: bool = False
     """After the GAN phase, subtract G's mean offset from the real training meshes' mean from
-    every sample it makes, before the slider's calibration and the encoder (basis or decoder
-    output only). See :mod:`rank3dgan.training.recentre`. The CPU presets' ranked G carries such
-    an offset (2.2 mm per vertex on the lite body); re-centring took its mean-FID from 0.0058
-    to 0.0035."""
-    calibration_scale: str = "quantile"
-    """What the calibrated slider means: "quantile" (r = R puts the median sample at the real
-    training meshes' quantile 0.04 + 0.92 (R + 1) / 2 of the attribute, as a linear ranker
-    fitted on the training pairs scores it; encode, edit and transfer then read r* from that
-    scorer: :mod:`rank3dgan.trained.editing`) or "score"
-    (a linear map onto where the critic's median rank score spans the real 2nd-98th
-    percentiles)."""
+    every sample it makes, before the slider's calibration and the encoder (basis output
+    only). See :mod:`rank3dgan.training.recentre`. The CPU presets' ranked G carries such an
+    offset (2.2 mm per vertex on the lite body); re-centring took its mean-FID from 0.0058 to
+    0.0035."""
     calibration_codes: int = 1024
     """Codes z per value of G's r when the calibration measures G's median score (41 values of
     r per attribute). Near the slider's ends real scores are sparse, so the median's error is a
@@ -106,32 +83,25 @@ class TrainConfig:
     """Also keep a copy of the checkpoint every this many GAN steps, as
     ``checkpoint-step-NNNNNNN.pt`` (0: never), to evaluate along the way."""
     base_convs: int = 1
-    """G: 3x3 convolutions at 4x4 after the linear layer."""
+    """3x3 convolutions at 4x4: G's after its linear layer, D's and E's before their 4x4 valid
+    convolution."""
     convs_per_block: int = 2
     """G and D: 3x3 convolutions per resolution block."""
-    top_convs: int = 1
-    """D: 3x3 convolutions at 4x4 before the 4x4 valid convolution."""
     projection: str = "max"
     """Projection layer orbit reduction: "max" (reference) or "mean"."""
     landmark_start_epoch: int | None = 50
     """Epoch from which G's landmark consistency layer is on; None removes it (one-chart
     structures have no shared landmarks and never use it)."""
-    landmark_gamma: float = 10.0
-    """Weight of the landmark layer's scale prior."""
     normalization: str = "dataset"
     """Chart normalisation: "dataset" (per chart+channel mean and per chart std over the training
-    set; charts keep per-mesh offsets and relative scale, meshes come back metric, G has no
-    zero-mean layer), "residual" (the training set's mean chart, pixel by pixel, and the per
-    chart std of the residuals: G makes each mesh's deviation from the average mesh; metric,
-    no zero-mean layer) or "per-mesh" (reference: each chart's own mean and std)."""
+    set; charts keep per-mesh offsets and relative scale, meshes come back metric) or
+    "residual" (the training set's mean chart, pixel by pixel, and the per chart std of the
+    residuals: G makes each mesh's deviation from the average mesh; metric)."""
     residual_std: float = 1.0
     """Std of the normalised charts under "residual" normalisation. Small values (0.1) match
     the scale of G's output at initialisation (~0.06) and keep the distance between real and
     generated charts near the gradient penalty's unit slope (at 1, 24 charts of 32^2 put them
     ~250 apart and the penalty cannot hold the critic near 1-Lipschitz: GP terms of ~1000)."""
-    global_scale: bool = False
-    """G also outputs per-chart log-scales and D sees them (per-mesh normalisation only: there
-    they restore the scale it removes; under "dataset" the scale is already in the charts)."""
     batch_size: int = 64
     """Real and generated singles per step (global, over all processes)."""
     pair_batch_size: int = 32
@@ -153,44 +123,23 @@ class TrainConfig:
     """lambda, weight of the WGAN-GP gradient penalty."""
     r1_weight: float = 1.0
     """gamma of the R1 penalty under ``adversarial_loss=non-saturating``."""
-    rank_gp_weight: float = 0.0
-    """Weight of a penalty mean ||grad_x rank(x_hat)||^2 on D's rank scores at the WGAN-GP
-    interpolates (0: off, as the reference). It keeps the ranker from rising along directions
-    real meshes never vary in, which G otherwise exploits (r then changes D's score, not the
-    attribute)."""
-    rank_weight: float = 1.0
-    """nu, weight of the generated-pair rank loss in L_G (the real-pair loss in L_D has 1)."""
-    rank_ramp_steps: int = 0
-    """A schedule for nu: G's attribute terms (``rank_weight``, ``coefficient_rank_weight``
-    and ``quantile_weight``) grow linearly from 0 to their values over the first this many GAN
-    steps, so G first learns the distribution and then the slider (0: full from step 0)."""
     quantile_weight: float = 0.0
     """Weight in L_G of ``mean(((s(G(z, r)) - S((r + 1) / 2)) / sd)^2)``: s is the attribute
     scorer fitted on the training pairs before the GAN (:mod:`rank3dgan.trained.scorer`), S its
     real training scores' quantile function (clipped to the 2nd-98th percentiles) and sd their
     std, so that G's r means the real data's quantile of the attribute whatever z is (r is then
-    identifiable for editing, and uniform r gives the data's own spread). 0: off; basis or
-    decoder output only."""
+    identifiable for editing, and uniform r gives the data's own spread). 0: off; basis output
+    only."""
     coefficient_critic_weight: float = 0.0
     """Weight in L_G of a second, MLP critic on G's basis coefficients
     (:mod:`rank3dgan.models.coefficient_critic`; generator_output basis:K only; 0: off). It
-    trains with WGAN-GP on the real meshes' coefficients, milliseconds a step."""
+    trains with the critics' loss on the real meshes' coefficients, milliseconds a step, at
+    ``lr_critic``; it sees them scaled by the basis stds (normalised to unit RMS), so a
+    direction counts as much as it moves the mesh, and its WGAN head also sees the batch's
+    feature std (ProGAN's minibatch standard deviation), so a collapsed batch is told from a
+    diverse one."""
     coefficient_critic_steps: int = 1
     """Coefficient-critic steps per generator step."""
-    coefficient_critic_widths: tuple[int, ...] = (256, 256)
-    """Hidden widths of the coefficient critic's MLP."""
-    coefficient_critic_lr: float = 2e-4
-    """Adam learning rate of the coefficient critic."""
-    coefficient_critic_input: str = "whitened"
-    """What the coefficient critic sees: "whitened" coefficients (unit variance each) or
-    "metric" ones (scaled by the basis stds, normalised to unit RMS), so that a direction
-    counts as much as it moves the mesh and the critic's Wasserstein distance follows the
-    per-vertex distance, or "code": the frozen decoder's D-number codes (its encoder applied
-    to G's and the real meshes' coefficients; generator_output decoder:D only), where the
-    distribution G must match has D dimensions."""
-    minibatch_std: bool = False
-    """The coefficient critic's WGAN head also sees the batch's feature std (ProGAN's minibatch
-    standard deviation), so a collapsed batch is told from a diverse one."""
     coefficient_rank_weight: float = 0.0
     """Weight in L_G of the coefficient critic's rank head on G's pairs (its rank head always
     trains on real pairs); 0 leaves control to the chart critic's rank head."""
@@ -205,18 +154,15 @@ class TrainConfig:
     lr_generator: float = 1e-4
     """Adam learning rate of G."""
     lr_critic: float = 1e-4
-    """Adam learning rate of D."""
+    """Adam learning rate of D (and of the coefficient critic)."""
     betas: tuple[float, float] = (0.5, 0.9)
     """Adam betas of G, D and E."""
-    ema_decay: float = 0.999
-    """Decay of the exponential moving average of G's weights (used for samples and output)."""
     encoder_steps: int = 5000
-    """Encoder steps after the GAN, with ||G(E(x)) - x||^2 on real charts (G frozen)."""
+    """Encoder steps after the GAN, with ||G(E(x)) - x||^2 on real charts plus
+    ||E(G(z, r)) - (z, r)||^2 on generated ones (G frozen; the second anchors r on generated
+    meshes, as RankCGAN's encoder)."""
     encoder_lr: float = 1e-4
     """Adam learning rate of E."""
-    encoder_latent_weight: float = 1.0
-    """Weight of ||E(G(z, r)) - (z, r)||^2 on generated samples in the encoder loss (anchors
-    r on generated meshes, as RankCGAN's encoder); 0 uses only the reconstruction term."""
     seed: int = 0
     """Seeds initialisation, batches, z, r and the penalty's interpolation."""
     log_every: int = 10
@@ -236,131 +182,34 @@ class TrainConfig:
         n = self.chart_size
         if n is not None and (n < 4 or n & (n - 1)):
             raise TrainingError(f"chart_size must be a power of two >= 4 (e.g. 32, 64), got {n}")
-        if self.normalization not in NORMALIZATIONS:
-            raise TrainingError(
-                f"normalization must be one of {NORMALIZATIONS}, got {self.normalization!r}"
-            )
-        if self.global_scale and self.normalization != "per-mesh":
-            raise TrainingError(
-                "global_scale needs normalization='per-mesh' (dataset and residual keep the "
-                "scale in the charts); set normalization=per-mesh or global_scale=false"
-            )
-        if self.basis_size is not None and self.normalization == "per-mesh":
-            raise TrainingError(
-                "generator_output basis:K needs an affine chart normalisation; set "
-                "normalization=residual (or dataset)"
-            )
-        if self.calibration_scale not in ("quantile", "score"):
-            raise TrainingError(
-                f"calibration_scale must be 'quantile' or 'score', got {self.calibration_scale!r}"
-            )
-        if self.snapshot_every < 0:
-            raise TrainingError(f"snapshot_every must be >= 0, got {self.snapshot_every}")
-        if not self.residual_std > 0:
-            raise TrainingError(f"residual_std must be > 0, got {self.residual_std}")
-        for name in ("batch_size", "n_critic", "sample_count", "sweep_points", "calibration_codes"):
-            if getattr(self, name) < 1:
-                raise TrainingError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.batch_size < 2:
-            raise TrainingError("batch_size must be >= 2 (generated pairs need two samples)")
-        for name in ("steps", "epochs", "encoder_steps", "pair_batch_size"):
-            value = getattr(self, name)
-            if value is not None and value < 0:
-                raise TrainingError(f"{name} must be >= 0, got {value}")
-        if self.basis_size is None:
-            on = {"latent_skip": self.latent_skip,
-                  "coefficient_critic_weight": self.coefficient_critic_weight > 0,
-                  "coefficient_rank_weight": self.coefficient_rank_weight > 0,
-                  "least_change_weight": self.least_change_weight > 0,
-                  "quantile_weight": self.quantile_weight > 0,
-                  "recentre": self.recentre,
-                  "chart_critic_every": self.chart_critic_every > 1}  # fmt: skip
-            flags = {"latent_skip": "false", "recentre": "false", "chart_critic_every": "1"}
-            if any(on.values()):
-                fix = " ".join(f"--set {k}={flags.get(k, '0')}" for k, v in on.items() if v)
-                raise TrainingError(
-                    "generator_output=charts has no basis coefficients for "
-                    f"{', '.join(k for k, v in on.items() if v)}; add {fix} (the preset "
-                    "cpu-body-charts has them off), or use generator_output=basis:64"
-                )
-        if self.code_size and not 1 <= self.code_size <= self.decoder_basis_size:
-            raise TrainingError(
-                f"generator_output decoder:{self.code_size} needs a code of at most "
-                f"decoder_basis_size = {self.decoder_basis_size} numbers"
-            )
-        if self.decoder_steps < 0:
-            raise TrainingError(f"decoder_steps must be >= 0, got {self.decoder_steps}")
-        if self.quantile_weight < 0:
-            raise TrainingError(f"quantile_weight must be >= 0, got {self.quantile_weight}")
-        if self.adversarial_loss not in ADVERSARIAL_LOSSES:
-            raise TrainingError(
-                f"adversarial_loss must be one of {ADVERSARIAL_LOSSES}, got "
-                f"{self.adversarial_loss!r}"
-            )
-        if self.r1_weight < 0 or self.rank_ramp_steps < 0:
-            raise TrainingError(
-                f"r1_weight and rank_ramp_steps must be >= 0, got {self.r1_weight} and "
-                f"{self.rank_ramp_steps}"
-            )
-        if self.least_change_weight > 0 and not self.pairs_share_z:
-            raise TrainingError("least_change_weight needs pairs_share_z=true")
-        if self.coefficient_rank_weight > 0 and self.coefficient_critic_weight <= 0:
-            raise TrainingError(
-                "coefficient_rank_weight needs the coefficient critic "
-                "(coefficient_critic_weight > 0)"
-            )
-        try:
-            parse_start(self.latent_start)
-        except ValueError as exc:
-            raise TrainingError(str(exc)) from None
-        if self.coefficient_critic_input not in ("whitened", "metric", "code"):
-            raise TrainingError(
-                "coefficient_critic_input must be 'whitened', 'metric' or 'code', got "
-                f"{self.coefficient_critic_input!r}"
-            )
-        if self.coefficient_critic_input == "code" and not self.code_size:
-            raise TrainingError(
-                "coefficient_critic_input=code reads the decoder's codes; it needs "
-                "generator_output=decoder:D"
-            )
-        if self.chart_critic_every > 1 and self.coefficient_critic_weight <= 0:
-            raise TrainingError(
-                "chart_critic_every > 1 leaves G without a critic on the other steps; set "
-                "coefficient_critic_weight > 0 or chart_critic_every=1"
-            )
-        for name in ("coefficient_critic_steps", "chart_critic_every"):
-            if getattr(self, name) < 1:
-                raise TrainingError(f"{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("coefficient_critic_weight", "coefficient_rank_weight",
-                     "least_change_weight"):  # fmt: skip
-            if getattr(self, name) < 0:
-                raise TrainingError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if not 0.0 <= self.ema_decay < 1.0:
-            raise TrainingError(f"ema_decay must be in [0, 1), got {self.ema_decay}")
+        for name, allowed in (("normalization", NORMALIZATIONS),
+                              ("adversarial_loss", ADVERSARIAL_LOSSES)):  # fmt: skip
+            if getattr(self, name) not in allowed:
+                raise TrainingError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if self.latent_start != "none":
+            try:
+                parse_start(self.latent_start)
+            except ValueError as exc:
+                raise TrainingError(str(exc).replace("be gaussian", "be none, gaussian")) from None
+        _check_counts(self)
+        _check_combinations(self)
 
     @property
     def basis_size(self) -> int | None:
-        """K of ``generator_output == "basis:K"`` (``decoder_basis_size`` under "decoder:D");
-        None for the chart generator.
+        """K of ``generator_output == "basis:K"``; None for the chart generator.
 
         Raises:
-            TrainingError: a generator_output that is not "charts", "basis:K" or "decoder:D".
+            TrainingError: a generator_output that is not "charts" or "basis:K".
         """
         kind, _, size = self.generator_output.partition(":")
         if kind == "charts" and not size:
             return None
-        if kind in ("basis", "decoder") and size.isdigit() and int(size) >= 1:
-            return int(size) if kind == "basis" else self.decoder_basis_size
+        if kind == "basis" and size.isdigit() and int(size) >= 1:
+            return int(size)
         raise TrainingError(
-            "generator_output must be 'charts', 'basis:K' or 'decoder:D' with K, D >= 1 (e.g. "
-            f"basis:64, decoder:8), got {self.generator_output!r}"
+            "generator_output must be 'charts' or 'basis:K' with K >= 1 (e.g. basis:64), got "
+            f"{self.generator_output!r}"
         )
-
-    @property
-    def code_size(self) -> int:
-        """D of ``generator_output == "decoder:D"``; 0 otherwise."""
-        kind, _, size = self.generator_output.partition(":")
-        return int(size) if kind == "decoder" and self.basis_size else 0
 
     @property
     def ranked(self) -> bool:
@@ -374,40 +223,93 @@ class TrainConfig:
             TrainingError: widths that do not fit the chart size, or another bad combination.
         """
         landmark = self.landmark_start_epoch if num_charts > 1 else None
+        skip = self.latent_start != "none"
         try:
             return model_config(
                 num_charts,
                 chart_size,
                 num_attributes,
                 tuple(self.generator_widths),
-                tuple(self.critic_widths),
+                tuple(reversed(self.generator_widths)),
                 latent_dim=self.latent_dim,
                 base_convs=self.base_convs,
                 convs_per_block=self.convs_per_block,
-                top_convs=self.top_convs,
+                top_convs=self.base_convs,
                 projection=self.projection,
                 landmark_start_epoch=landmark,
-                landmark_gamma=self.landmark_gamma,
                 chart_kind=chart_kind,
-                global_scale=self.global_scale,
-                zero_mean=self.normalization == "per-mesh",
                 output="charts" if self.basis_size is None else "basis",
                 basis_size=self.basis_size or 64,
                 mlp_widths=tuple(self.mlp_widths),
-                latent_skip=self.latent_skip,
-                latent_start=self.latent_start if self.latent_skip else "gaussian",
-                code_size=self.code_size,
-                decoder_widths=tuple(self.decoder_widths),
+                latent_skip=skip,
+                latent_start=self.latent_start if skip else "gaussian",
             )
         except (ValueError, TypeError) as exc:
             raise TrainingError(f"model configuration: {exc}") from None
 
 
+def _check_counts(config: TrainConfig) -> None:
+    """Counts that must be >= 1 and weights, sizes and cadences that must be >= 0."""
+    at_least_one = ("batch_size", "n_critic", "sample_count", "sweep_points", "calibration_codes",
+                    "coefficient_critic_steps", "chart_critic_every")  # fmt: skip
+    for name in at_least_one:
+        if getattr(config, name) < 1:
+            raise TrainingError(f"{name} must be >= 1, got {getattr(config, name)}")
+    if config.batch_size < 2:
+        raise TrainingError("batch_size must be >= 2 (generated pairs need two samples)")
+    if not config.residual_std > 0:
+        raise TrainingError(f"residual_std must be > 0, got {config.residual_std}")
+    for name in ("steps", "epochs", "encoder_steps", "pair_batch_size", "snapshot_every",
+                 "quantile_weight", "r1_weight", "coefficient_critic_weight",
+                 "coefficient_rank_weight", "least_change_weight"):  # fmt: skip
+        value = getattr(config, name)
+        if value is not None and value < 0:
+            raise TrainingError(f"{name} must be >= 0, got {value}")
+
+
+def _check_combinations(config: TrainConfig) -> None:
+    """Options that need another one (the message says which ``--set`` fixes it)."""
+    critic = config.coefficient_critic_weight > 0
+    if config.basis_size is None:
+        on = {"latent_start": config.latent_start != "none",
+              "coefficient_critic_weight": critic,
+              "coefficient_rank_weight": config.coefficient_rank_weight > 0,
+              "least_change_weight": config.least_change_weight > 0,
+              "quantile_weight": config.quantile_weight > 0,
+              "recentre": config.recentre,
+              "chart_critic_every": config.chart_critic_every > 1}  # fmt: skip
+        flags = {"latent_start": "none", "recentre": "false", "chart_critic_every": "1"}
+        if any(on.values()):
+            fix = " ".join(f"--set {k}={flags.get(k, '0')}" for k, v in on.items() if v)
+            raise TrainingError(
+                "generator_output=charts has no basis coefficients for "
+                f"{', '.join(k for k, v in on.items() if v)}; add {fix} (the preset "
+                "cpu-body-charts has them off), or use generator_output=basis:64"
+            )
+    if config.least_change_weight > 0 and not config.pairs_share_z:
+        raise TrainingError("least_change_weight needs pairs_share_z=true")
+    if config.coefficient_rank_weight > 0 and not critic:
+        raise TrainingError(
+            "coefficient_rank_weight needs the coefficient critic (coefficient_critic_weight > 0)"
+        )
+    if config.chart_critic_every > 1 and not critic:
+        raise TrainingError(
+            "chart_critic_every > 1 leaves G without a critic on the other steps; set "
+            "coefficient_critic_weight > 0 or chart_critic_every=1"
+        )
+
+
 def model_config_from_dict(data: dict[str, Any]) -> ModelConfig:
-    """Rebuild a ModelConfig from ``dataclasses.asdict`` output (lists back to tuples)."""
+    """Rebuild a ModelConfig from ``dataclasses.asdict`` output (lists back to tuples).
+
+    Raises:
+        TrainingError: a stored model that used a retired option
+            (:func:`rank3dgan.trained.retired.retire_model_fields`).
+    """
 
     def fix(d: dict[str, Any]) -> dict[str, Any]:
-        return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        kept = retire_model_fields(d)
+        return {k: tuple(v) if isinstance(v, list) else v for k, v in kept.items()}
 
     return ModelConfig(
         GeneratorConfig(**fix(data["generator"])), CriticConfig(**fix(data["critic"]))
@@ -420,18 +322,21 @@ def config_to_dict(config: TrainConfig) -> dict[str, Any]:
 
 
 def config_from_dict(data: dict[str, Any]) -> TrainConfig:
-    """Inverse of :func:`config_to_dict`."""
-    return apply_overrides(TrainConfig(), {k: v for k, v in data.items()})
+    """Inverse of :func:`config_to_dict`; a stored config's retired fields are dropped when
+    it did not use them, and refused with a TrainingError when it did
+    (:mod:`rank3dgan.trained.retired`)."""
+    return apply_overrides(TrainConfig(), dict(data))
 
 
 def apply_overrides(config: TrainConfig, overrides: dict[str, Any] | None) -> TrainConfig:
     """``config`` with some fields replaced, each value coerced to the field's kind.
 
     Raises:
-        TrainingError: an unknown field or a value of the wrong kind.
+        TrainingError: an unknown field, a retired option in use, or a value of the wrong kind.
     """
     if not overrides:
         return config
+    overrides = retire(config, overrides)
     fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
     unknown = sorted(set(overrides) - set(fields))
     if unknown:

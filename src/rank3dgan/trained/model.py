@@ -19,7 +19,6 @@ from rank3dgan.charts.normalize import ChartNormalizer
 from rank3dgan.charts.structure import ChartStructure
 from rank3dgan.geometry.torch_ops import lift_charts, sample_charts, to_torch_sparse
 from rank3dgan.models import Critic, Encoder, Generator, LandmarkStructure
-from rank3dgan.models.autoencoder import CoefficientAutoencoder
 from rank3dgan.models.basis import BasisGenerator, LinearBasis
 from rank3dgan.models.config import ModelConfig
 from rank3dgan.models.latent_start import LatentStart
@@ -42,7 +41,6 @@ def build_networks(
     device: torch.device | str,
     basis: LinearBasis | None = None,
     sampling: Tensor | None = None,
-    autoencoder: CoefficientAutoencoder | None = None,
     start: LatentStart | None = None,
 ) -> tuple[Generator | BasisGenerator, Critic, Encoder]:
     """G, D and E of a run, on ``device`` (G's landmark layer gets the chart structure).
@@ -50,9 +48,7 @@ def build_networks(
     Args:
         basis: the training set's basis, needed when G's output is "basis".
         sampling: W, sparse (K n^2, V), needed when G's output is "basis".
-        autoencoder: the trained decoder of a basis G with a code (None: an untrained one,
-            whose weights a checkpoint's state dict then replaces).
-        start: the fitted start of a basis G with ``latent_skip`` (None: an unfitted one,
+        start: the fitted start of a basis G with a latent start (None: an unfitted one,
             whose buffers a checkpoint's state dict then replaces).
     """
     g_cfg = model_config.generator
@@ -62,9 +58,7 @@ def build_networks(
         if basis is None or sampling is None:
             raise TrainingError("a basis generator needs the training set's basis and W")
         norm = normalizer.to(sampling.device)
-        generator = BasisGenerator(
-            g_cfg, basis, sampling, lambda c: norm.normalize(c)[0], autoencoder, start
-        )
+        generator = BasisGenerator(g_cfg, basis, sampling, norm.normalize, start)
         return generator.to(device), critic, encoder
     landmarks = None
     if g_cfg.landmark_start_epoch is not None:
@@ -137,7 +131,7 @@ class TrainedModel:
         out = self.generator(z, r_model)
         if out.verts is not None:
             return out.verts
-        return lift_charts(self.lift, self.normalizer.denormalize(out.charts, out.log_scale))
+        return lift_charts(self.lift, self.normalizer.denormalize(out.charts))
 
     @property
     def latent_dim(self) -> int:
@@ -168,7 +162,7 @@ class TrainedModel:
         """
         z = z.to(self.device)
         out = self.generator(z, self._r(z, r))
-        charts = self.normalizer.denormalize(out.charts, out.log_scale)
+        charts = self.normalizer.denormalize(out.charts)
         verts = out.verts if out.verts is not None else lift_charts(self.lift, charts)
         return charts, verts
 
@@ -182,7 +176,7 @@ class TrainedModel:
         """
         z = z.to(self.device)
         out = self.generator(z, self._r(z, r))
-        return self.normalizer.denormalize(out.charts, out.log_scale)
+        return self.normalizer.denormalize(out.charts)
 
     @torch.no_grad()
     def meshes(self, z: Tensor, r: Tensor | float | None = None) -> Tensor:
@@ -190,8 +184,8 @@ class TrainedModel:
         return self.generate_both(z, r)[1]
 
     @torch.no_grad()
-    def charts(self, verts: Tensor) -> tuple[Tensor, Tensor | None]:
-        """Normalised charts (B, K, 3, n, n) and log-scales (B, K) or None of meshes (B, V, 3)."""
+    def charts(self, verts: Tensor) -> Tensor:
+        """Normalised charts (B, K, 3, n, n) of meshes (B, V, 3)."""
         verts = torch.as_tensor(verts, dtype=torch.float32, device=self.device)
         if verts.dim() == 2:
             verts = verts[None]
@@ -210,7 +204,7 @@ class TrainedModel:
         verts = torch.as_tensor(verts, dtype=torch.float32, device=self.device)
         if verts.dim() == 2:
             verts = verts[None]
-        z, r = self.encoder(*self.charts(verts))
+        z, r = self.encoder(self.charts(verts))
         steps = self.refine_steps if refine_steps is None else refine_steps
         if self.on_quantile_scale:
             from rank3dgan.trained.editing import fit_latent
@@ -243,7 +237,7 @@ class TrainedModel:
     @torch.no_grad()
     def rank(self, verts: Tensor) -> Tensor:
         """The critic's rank scores of meshes (B, V, 3), shape (B, A) (higher = more)."""
-        return self.critic(*self.charts(verts)).rank
+        return self.critic(self.charts(verts)).rank
 
     @torch.no_grad()
     def reconstruct(self, verts: Tensor) -> Tensor:

@@ -1,12 +1,12 @@
 """Post-hoc slider calibration: r = -1 ... +1 spans the data's range, no further.
 
 The generator's rank loss rewards an ever larger score gap, so G(z, +-1) can overshoot the
-real meshes' range of the attribute. After training, the model's own rank score of G(z, r) is
-traced over r; the user's slider [-1, 1] is mapped linearly onto the part of the trained range
-[-1, 1] where the median score over z lies between the real training meshes' ``low_q`` and
-``high_q`` percentile scores. The map only ever shrinks the trained range (G never sees r
-outside [-1, 1] in training, so it is not extrapolated). The map itself,
-:class:`SliderCalibration`, is part of the trained model (:mod:`rank3dgan.trained.calibration`).
+real meshes' range of the attribute. After training, the real-data scorer's score of G(z, r) is
+traced over G's r; each knot of the user's slider [-1, 1] goes to where the median score over z
+reaches the real data's score at the matching quantile (:func:`fit_quantile_calibration`). The
+map only ever uses G's trained range [-1, 1] (G never sees r outside it in training, so it is
+not extrapolated). The map itself, :class:`SliderCalibration`, is part of the trained model
+(:mod:`rank3dgan.trained.calibration`).
 """
 
 from __future__ import annotations
@@ -20,65 +20,7 @@ from torch import Tensor
 from rank3dgan.trained.calibration import SliderCalibration, crossing
 from rank3dgan.trained.scorer import AttributeScorer, quantile_of_user
 
-__all__ = ["SliderCalibration", "crossing", "fit_calibration", "fit_quantile_calibration"]
-
-
-@torch.no_grad()
-def fit_calibration(
-    score: Callable[[Tensor, Tensor], Tensor],
-    real_scores: Tensor,
-    latent_dim: int,
-    count: int = 64,
-    points: int = 41,
-    low_q: float = 2.0,
-    high_q: float = 98.0,
-    min_span: float = 0.2,
-    seed: int = 0,
-) -> tuple[SliderCalibration, dict]:
-    """Fit the calibration of every attribute from G's score curve.
-
-    Args:
-        score: (z (B, latent_dim), r (B, A)) -> the critic's rank scores of G(z, r), (B, A).
-        real_scores: D's rank scores of the real training meshes, shape (N, A).
-        latent_dim: z's dimension.
-        count: latents z per grid point.
-        points: grid points of r over [-1, 1].
-        low_q, high_q: real score percentiles the slider's ends go to.
-        min_span: the shortest mapped range (a flat score curve would otherwise collapse it).
-        seed: seeds z.
-
-    Returns:
-        The calibration and a JSON-able record (grid, median score curves, real percentiles).
-    """
-    device = real_scores.device
-    num_attr = real_scores.shape[1]
-    z = torch.randn(count, latent_dim, generator=torch.Generator().manual_seed(seed)).to(device)
-    t = np.linspace(-1.0, 1.0, points)
-    low, high, record = [], [], {"r": t.tolist(), "attributes": []}
-    for a in range(num_attr):
-        curve = []
-        for value in t:
-            r = torch.zeros(count, num_attr, device=device)
-            r[:, a] = float(value)
-            curve.append(float(score(z, r)[:, a].median()))
-        q_lo, q_hi = np.percentile(real_scores[:, a].cpu().numpy(), [low_q, high_q])
-        lo, hi = crossing(t, curve, q_lo, "low"), crossing(t, curve, q_hi, "high")
-        if hi - lo < min_span:
-            mid = float(np.clip((lo + hi) / 2, -1 + min_span / 2, 1 - min_span / 2))
-            lo, hi = mid - min_span / 2, mid + min_span / 2
-        low.append(lo)
-        high.append(hi)
-        record["attributes"].append(
-            {
-                "score": curve,
-                "real_low": float(q_lo),
-                "real_high": float(q_hi),
-                "low": lo,
-                "high": hi,
-            }  # fmt: skip
-        )
-    cal = SliderCalibration(torch.tensor(low), torch.tensor(high))
-    return cal, record
+__all__ = ["SliderCalibration", "crossing", "fit_quantile_calibration"]
 
 
 @torch.no_grad()

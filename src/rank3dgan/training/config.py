@@ -43,10 +43,8 @@ _BODY_CPU = dict(
     attributes=("weight",),
     chart_size=32,
     generator_widths=(256, 128, 64, 32),
-    critic_widths=(32, 64, 128, 256),
     base_convs=0,
     convs_per_block=1,
-    top_convs=0,
     projection="mean",
     landmark_start_epoch=None,
     # Residual normalisation at std 0.03 (measured, lite3000, 400 steps): gradient-penalty
@@ -68,13 +66,12 @@ _BODY_CPU = dict(
     # slider onto the real score range.
     generator_output="basis:64",
     # The diversity ablation (benchmarks/results/diversity.md): the chart critic
-    # alone drops modes (COV 0.40, 1-NNA 0.78 on 300 random samples). G now starts as the
-    # Gaussian on the whitened coefficients (latent_skip); a cheap MLP critic on the metric
+    # alone drops modes (COV 0.40, 1-NNA 0.78 on 300 random samples). G now starts as a fixed
+    # map of z on the whitened coefficients (a latent start); a cheap MLP critic on the metric
     # coefficients, with minibatch std, takes 5 steps per generator step, and its rank head
     # orders G's pairs; the chart critic (the paper's) trains every 4th step; a least-change
     # penalty keeps r from moving the mesh more than the ranking needs. At step 600 of the
     # same seed: COV 0.54, 1-NNA 0.58, volume +1.0 SD, height leakage 0.07.
-    latent_skip=True,
     # benchmarks/results/diversity.md: G starts at each whitened coefficient's own
     # real distribution instead of the Gaussian, whose tails leave anny's bounded phenotypes.
     # lite3000, 1,200 steps, same seed: random samples 1.76x -> 1.41x from real, COV / 1-NNA
@@ -86,8 +83,6 @@ _BODY_CPU = dict(
     latent_start="marginals",
     coefficient_critic_weight=1.0,
     coefficient_critic_steps=5,
-    coefficient_critic_input="metric",
-    minibatch_std=True,
     coefficient_rank_weight=1.0,
     chart_critic_every=4,
     least_change_weight=0.05,
@@ -110,8 +105,7 @@ _BODY_CPU = dict(
     checkpoint_every=200,
 )
 COEFFICIENT_OPTIONS_OFF = dict(
-    latent_skip=False,
-    latent_start="gaussian",
+    latent_start="none",
     quantile_weight=0.0,
     coefficient_critic_weight=0.0,
     coefficient_rank_weight=0.0,
@@ -127,7 +121,6 @@ _FACE_CPU = dict(
     attributes=("happy",),
     chart_size=64,
     generator_widths=(128, 64, 32, 16, 8),
-    critic_widths=(8, 16, 32, 64, 128),
     # The face's one-chart critic is cheap, and trained every 4th step its rank head reached
     # only 0.68 held-out accuracy in 1,200 steps (width leakage 0.24); every step: 1.00, width
     # leakage 0.14 (benchmarks/results/diversity.md, face rows).
@@ -143,7 +136,6 @@ TRAIN_PRESETS: dict[str, TrainConfig] = {
         data_source="anny-face",
         chart_size=128,
         generator_widths=(1536, 768, 384, 192, 96, 48),
-        critic_widths=(48, 96, 192, 384, 768, 1536),
         epochs=800,
         landmark_start_epoch=None,
         sample_every=2000,

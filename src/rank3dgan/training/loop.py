@@ -36,19 +36,21 @@ from rank3dgan.training.monitor import RunLog, render_sweep, sweep_metrics
 from rank3dgan.training.recentre import fit_offset
 from rank3dgan.training.resume import get_rng
 from rank3dgan.training.run import Run, build_run, open_run, resolve
-from rank3dgan.training.slider import fit_slider, real_rank_scores
+from rank3dgan.training.slider import fit_slider
 from rank3dgan.training.steps import (
     chart_critic_step,
     coefficient_critic_step,
-    critic_inputs,
     generated_meshes,
     generator_step,
-    rank_ramp,
     update_ema,
 )
 from rank3dgan.training.steps import encoder_step as encoder_step_
 
 __all__ = ["resolve", "train"]
+
+EMA_DECAY = 0.999
+"""Decay of the moving average of G's weights that samples and the output use (warmed up
+over the first steps as ``(1 + step) / (10 + step)``)."""
 
 
 def train(
@@ -147,10 +149,8 @@ def gan_phase(run: Run, log: RunLog) -> None:
         if Dc is not None:
             for _ in range(config.coefficient_critic_steps):
                 coef_logs = coefficient_critic_step(ctx, G, Dc, run.optim_coefficient_critic)
-        gen_logs = generator_step(
-            ctx, G, D, Dc, run.optim_generator, use_chart_critic, rank_ramp(config, step)
-        )
-        update_ema(G_ema, G, min(config.ema_decay, (1 + step) / (10 + step)))
+        gen_logs = generator_step(ctx, G, D, Dc, run.optim_generator, use_chart_critic)
+        update_ema(G_ema, G, min(EMA_DECAY, (1 + step) / (10 + step)))
         run.step = step = step + 1
 
         # Reporting (main process), checkpoints (all processes gather RNG states).
@@ -189,13 +189,11 @@ def recentre(run: Run, log: RunLog) -> None:
 
 def calibrate(run: Run, log: RunLog) -> None:
     """Fit the slider calibration and the attribute scorer of G_ema (main process)."""
-    G_ema, D, norm, data = run.generator_ema, run.critic, run.ctx.norm, run.data
+    G_ema, norm, data = run.generator_ema, run.ctx.norm, run.data
     t0 = time.perf_counter()
     run.calibration, run.calibration_record, run.scorer = fit_slider(
         run.config, run.dataset, run.attributes, run.latent_dim,
-        lambda z, r: generated_meshes(G_ema(z, r), norm, data.lift),
-        lambda z, r: D(*critic_inputs(G_ema(z, r))).rank,
-        lambda: real_rank_scores(D, data, norm), run.device,
+        lambda z, r: generated_meshes(G_ema(z, r), norm, data.lift), run.device,
     )  # fmt: skip
     values = {"calibration/seconds": time.perf_counter() - t0}
     for q, a in enumerate(run.attributes):
@@ -259,7 +257,6 @@ def save_run(run: Run, path: Path | None = None) -> None:
             "attribute_names": list(run.attributes),
             "normalizer": run.normalizer.state(),
             "basis": run.basis.state() if run.basis is not None else None,
-            "decoder_fit": run.decoder_fit,
             "calibration": run.calibration.state() if run.calibration is not None else None,
             "calibration_record": run.calibration_record,
             "scorer": run.scorer.state() if run.scorer is not None else None,
@@ -281,7 +278,7 @@ def evaluate_run(run: Run, render: bool) -> dict[str, float]:
         scores = []
         for a in range(0, len(hi), 256):
             idx = torch.cat((hi[a : a + 256], hj[a : a + 256]))
-            scores.append(run.critic(*norm.normalize(data.raw(idx))).rank.chunk(2))
+            scores.append(run.critic(norm.normalize(data.raw(idx))).rank.chunk(2))
         si = torch.cat([s[0] for s in scores])
         sj = torch.cat([s[1] for s in scores])
         acc = ranking_accuracy(si, sj, hl.to(dev))

@@ -10,7 +10,7 @@ from typing import Any
 import torch
 
 from rank3dgan.atomic import atomic_path
-from rank3dgan.trained.config import TrainConfig, TrainingError, config_to_dict
+from rank3dgan.trained.config import TrainingError, config_from_dict, config_to_dict
 
 RESUMABLE = ("steps", "epochs", "encoder_steps", "log_every", "eval_every", "sample_every",
              "checkpoint_every")  # fmt: skip
@@ -20,11 +20,11 @@ RESUMABLE = ("steps", "epochs", "encoder_steps", "log_every", "eval_every", "sam
 def check_resumable(saved: dict[str, Any], resolved: dict[str, Any], path: Path) -> None:
     """Refuse to resume a checkpoint written by another config or dataset.
 
-    A field the checkpoint's config lacks (added to TrainConfig later) counts as its default.
+    A field the checkpoint's config lacks (added to TrainConfig later) counts as its default;
+    a retired field it has is dropped when the run did not use it (and refused when it did).
     """
     old, new = saved["resolved"], resolved
-    defaults = config_to_dict(TrainConfig())
-    old_config = {**defaults, **old["config"]}
+    old_config = config_to_dict(config_from_dict(old["config"]))
     changed = [
         k
         for k in sorted(set(old_config) | set(new["config"]))

@@ -4,7 +4,7 @@
    :func:`open_run` checks the batch sizes, writes ``RUN/config.json`` first and reads the
    checkpoint on ``--resume``;
 2. :func:`build_run`: charts from the dataset's vertices through W on the device, the
-   normalisation, the basis, the decoder and the latent start (fitted, or restored);
+   normalisation, the basis and the latent start (fitted, or restored);
 3. then G, D, E (and the coefficient critic D_c when it is on), the EMA of G, the optimizers
    and the RNG, everything restored on ``--resume``, in one :class:`Run`.
 """
@@ -40,7 +40,6 @@ from rank3dgan.trained.scorer import AttributeScorer
 from rank3dgan.training import distributed
 from rank3dgan.training.config import get_preset
 from rank3dgan.training.data import ChartData
-from rank3dgan.training.decoder import train_decoder
 from rank3dgan.training.resume import check_resumable, set_rng, truncate_log
 from rank3dgan.training.slider import dataset_scorer
 from rank3dgan.training.start import fit_latent_start
@@ -148,12 +147,6 @@ def _resolve_basis_size(config: TrainConfig, train_meshes: int, notes: list[str]
         f"generator_output {config.generator_output} needs a basis of {config.basis_size} "
         f"directions, more than {train_meshes} training meshes span; using {size}"
     )
-    if config.code_size:
-        return dataclasses.replace(
-            config,
-            decoder_basis_size=size,
-            generator_output=f"decoder:{min(config.code_size, size)}",
-        )
     return dataclasses.replace(config, generator_output=f"basis:{size}")
 
 
@@ -219,8 +212,6 @@ class Run:
     normalizer: ChartNormalizer
     """The chart normalisation on the CPU (as stored); ``ctx.norm`` is its copy on the device."""
     basis: LinearBasis | None
-    decoder_fit: Any
-    """What training the decoder measured (None without one)."""
     generator: torch.nn.Module
     generator_ema: torch.nn.Module
     critic: torch.nn.Module
@@ -288,8 +279,8 @@ def build_run(
     """Steps 2 and 3 of the loop: the data on the device and every network, optimizer and
     RNG of the run, fitted afresh or restored from ``state`` (a checkpoint being resumed).
 
-    The order is the run's: what draws from torch's global RNG (the decoder, the latent start,
-    the weights' initialisation, the landmark layer's fixed chart) draws in the same order on
+    The order is the run's: what draws from torch's global RNG (the latent start, the weights'
+    initialisation, the landmark layer's fixed chart) draws in the same order on
     every run and every process.
     """
     dev = proc.device
@@ -298,22 +289,19 @@ def build_run(
     data = ChartData(dataset, attributes, resolved["chart_size"], dev)
     normalizer = _normalizer(config, data, state)
     basis = _basis(config, data, dataset, state)
-    autoencoder, decoder_fit = None, state.get("decoder_fit") if state is not None else None
-    if config.code_size and state is None:  # on resume G's state dict holds the decoder
-        autoencoder, decoder_fit = train_decoder(config, basis, data, dev, proc.main)
     # The real meshes' scorer, fitted once: the quantile loss and a conditional start read it.
     real_scorer = None
     if num_attr and (config.quantile_weight > 0 or config.latent_start.startswith("conditional")):
         real_scorer = dataset_scorer(dataset, attributes)
     start = None
     if state is None:
-        start = fit_latent_start(config, basis, data, autoencoder, attributes, real_scorer)
+        start = fit_latent_start(config, basis, data, attributes, real_scorer)
     slider = _stored_slider(state)
 
     torch.manual_seed(config.seed)  # same initial weights in every process
     model_cfg = model_config_from_dict(resolved["model_config"])
     G, D, E = build_networks(
-        model_cfg, dataset.structure, normalizer, dev, basis, data.sampling, autoencoder, start
+        model_cfg, dataset.structure, normalizer, dev, basis, data.sampling, start
     )
     G_ema = copy.deepcopy(G).eval().requires_grad_(False)
     opt_g = torch.optim.Adam(G.parameters(), lr=config.lr_generator, betas=config.betas)
@@ -323,7 +311,7 @@ def build_run(
     gen = torch.Generator().manual_seed(config.seed * 1000 + proc.rank)  # batches, z, r, GP
     gen_enc = torch.Generator().manual_seed(config.seed * 1000 + proc.rank + 500)  # encoder
     run = Run(
-        config, resolved, dataset, proc, run_dir, data, normalizer, basis, decoder_fit,
+        config, resolved, dataset, proc, run_dir, data, normalizer, basis,
         G, G_ema, D, E, opt_g, opt_d, opt_e, gen, gen_enc,
         ctx=_step_context(config, data, normalizer, proc, gen, model_cfg.generator.latent_dim,
                           num_attr, real_scorer),
@@ -350,9 +338,7 @@ def _normalizer(config: TrainConfig, data: ChartData, state: dict | None) -> Cha
     if state is not None:
         return ChartNormalizer.from_state(state["normalizer"])
     target = config.residual_std if config.normalization == "residual" else 1.0
-    return ChartNormalizer.fit(
-        data.raw_train(), config.normalization, config.global_scale, target_std=target
-    )
+    return ChartNormalizer.fit(data.raw_train(), config.normalization, target_std=target)
 
 
 def _basis(
@@ -436,26 +422,20 @@ def _restore_networks(run: Run, state: dict[str, Any]) -> None:
 
 
 def _build_coefficient_critic(run: Run, state: dict[str, Any] | None) -> None:
-    """D_c on the basis coefficients (or the frozen decoder's codes) and its optimizer."""
+    """D_c on the basis coefficients, with minibatch std, and its optimizer (at lr_critic)."""
     config, ctx, basis, dev = run.config, run.ctx, run.basis, run.device
-    width = basis.size
     with torch.no_grad():  # (N, K): every dataset mesh, indexed like data.verts
         ctx.real_coefficients = basis.coefficients(run.data.verts).to(dev)
-        if config.coefficient_critic_input == "code":  # the frozen decoder's codes
-            ctx.coefficient_view = run.generator.decoder.encode
-            ctx.real_coefficients = run.generator.decoder.encode(ctx.real_coefficients)
-            width = config.code_size
     with torch.random.fork_rng(devices=[]):  # its own seed; the run's RNG goes on as before
         torch.manual_seed(config.seed + 7)
-        scale = None
-        if config.coefficient_critic_input == "metric":
-            scale = basis.std / basis.std.square().mean().sqrt()
+        # Metric coefficients: scaled by the basis stds (unit RMS), so a direction weighs what
+        # it moves the mesh.
+        scale = basis.std / basis.std.square().mean().sqrt()
         critic = CoefficientCritic(
-            width, run.num_attributes, config.coefficient_critic_widths, config.minibatch_std,
-            scale,
+            basis.size, run.num_attributes, config.mlp_widths, minibatch_std=True,
+            input_scale=scale,
         ).to(dev)  # fmt: skip
-    optim = torch.optim.Adam(critic.parameters(), lr=config.coefficient_critic_lr,
-                             betas=config.betas)  # fmt: skip
+    optim = torch.optim.Adam(critic.parameters(), lr=config.lr_critic, betas=config.betas)
     if state is not None and state.get("coefficient_critic") is not None:
         critic.load_state_dict(state["coefficient_critic"])
         optim.load_state_dict(state["optim_coefficient_critic"])

@@ -1,7 +1,6 @@
 """The slider of a trained model, fitted after the GAN phase or refitted on a checkpoint:
-the attribute scorer of the real data and the calibration of the user's r
-(``calibration_scale``: "quantile", the real data's quantiles as the scorer measures them, or
-"score", a linear map onto the critic's rank-score range).
+the attribute scorer of the real data and the calibration of the user's r onto the real data's
+quantiles as the scorer measures them.
 
 ``rank3dgan calibrate CKPT --data DIR --out NEW.pt`` refits both on a trained checkpoint
 without training anything (:func:`recalibrate`).
@@ -22,7 +21,7 @@ from rank3dgan.models.basis import LinearBasis
 from rank3dgan.trained.calibration import SliderCalibration
 from rank3dgan.trained.config import TrainingError
 from rank3dgan.trained.scorer import AttributeScorer, fit_scorer
-from rank3dgan.training.calibration import fit_calibration, fit_quantile_calibration
+from rank3dgan.training.calibration import fit_quantile_calibration
 from rank3dgan.training.recentre import fit_offset
 
 
@@ -57,43 +56,32 @@ def fit_slider(
     attributes: tuple[str, ...],
     latent_dim: int,
     meshes: Callable[[Tensor, Tensor], Tensor],
-    rank_score: Callable[[Tensor, Tensor], Tensor],
-    real_rank_scores: Callable[[], Tensor],
     device: torch.device | str,
 ) -> tuple[SliderCalibration, dict, AttributeScorer]:
-    """Scorer and calibration of a trained G.
+    """Scorer and quantile-scale calibration of a trained G.
 
     Args:
-        config: the run's TrainConfig (``calibration_scale``, ``calibration_codes``, seed).
+        config: the run's TrainConfig (``calibration_codes``, seed).
         dataset: its dataset.
         attributes: the ranked attributes, in r's order.
         latent_dim: z's dimension.
         meshes: (z, G's r) -> meshes (B, V, 3) of G.
-        rank_score: (z, G's r) -> the critic's rank scores (B, A) of G(z, r) ("score" scale).
-        real_rank_scores: () -> the critic's rank scores of the training meshes (N, A).
         device: where z lives.
 
     Returns:
-        The calibration, its JSON-able record, and the scorer (fitted either way: encode,
-        edit and transfer use it on the quantile scale, evaluate reports it on both).
+        The calibration, its JSON-able record, and the scorer (encode, edit and transfer use
+        it).
     """
     scorer = dataset_scorer(dataset, attributes).to(device)
-    if config.calibration_scale == "quantile":
-        cal, record = fit_quantile_calibration(
-            meshes, scorer, latent_dim, device, count=config.calibration_codes, seed=config.seed
-        )
-    else:
-        cal, record = fit_calibration(
-            rank_score, real_rank_scores(), latent_dim, count=config.calibration_codes,
-            seed=config.seed,
-        )  # fmt: skip
+    cal, record = fit_quantile_calibration(
+        meshes, scorer, latent_dim, device, count=config.calibration_codes, seed=config.seed
+    )
     return cal, record, scorer
 
 
 def recalibrate(
     checkpoint: str | os.PathLike, data_dir: str | os.PathLike, out: str | os.PathLike,
-    scale: str = "quantile", overwrite: bool = False, codes: int | None = None,
-    recentre: bool | None = None,
+    overwrite: bool = False, codes: int | None = None, recentre: bool | None = None,
 ) -> dict:  # fmt: skip
     """Refit the scorer and the slider calibration of a trained checkpoint on its dataset.
 
@@ -101,7 +89,6 @@ def recalibrate(
         checkpoint: a training or exported checkpoint.
         data_dir: the dataset it was trained on (same template).
         out: the new checkpoint (written atomically; the input is left as it is).
-        scale: "quantile" or "score" (see the module).
         overwrite: replace an existing ``out``.
         codes: latent codes whose median score the calibration traces at each r (None: the
             checkpoint's ``calibration_codes``). The median of the score's real quantile is
@@ -109,7 +96,7 @@ def recalibrate(
             ends more precisely; the choice is stored in the new checkpoint's config.
         recentre: refit G's mean offset (:mod:`rank3dgan.training.recentre`) before the
             calibration and store it (False: drop a stored one; None: as the checkpoint's
-            ``recentre``). Basis or decoder output only.
+            ``recentre``). Basis output only.
 
     Returns:
         The calibration record, with ``"out"``.
@@ -128,8 +115,6 @@ def recalibrate(
     out = Path(out)
     if out.exists() and not overwrite:
         raise TrainingError(f"{out} exists; choose another --out or pass --overwrite")
-    if scale not in ("quantile", "score"):
-        raise TrainingError(f"scale must be 'quantile' or 'score', got {scale!r}")
     if codes is not None and codes < 1:
         raise TrainingError(f"codes must be >= 1, got {codes}")
     opened = open_checkpoint(checkpoint)  # one read for the state and the model
@@ -145,7 +130,7 @@ def recalibrate(
             "dataset the model was trained on"
         )
     config = dataclasses.replace(
-        model.config, calibrate=True, calibration_scale=scale,
+        model.config, calibrate=True,
         calibration_codes=model.config.calibration_codes if codes is None else codes,
         recentre=model.config.recentre if recentre is None else recentre,
     )  # fmt: skip
@@ -154,8 +139,8 @@ def recalibrate(
         raise TrainingError(f"{checkpoint}: an unconditional model has no slider to calibrate")
     if config.recentre and state.get("basis") is None:
         raise TrainingError(
-            f"{checkpoint}: recentre needs a basis generator (generator_output basis:K or "
-            "decoder:D); this one makes charts"
+            f"{checkpoint}: recentre needs a basis generator (generator_output basis:K); this "
+            "one makes charts"
         )
     train_verts = torch.from_numpy(np.array(dataset.verts[dataset.mesh_split == TRAIN], np.float32))
     state["coefficient_offset"] = state["coefficient_offset_record"] = None
@@ -169,15 +154,9 @@ def recalibrate(
         model.generator.coefficient_offset.copy_(offset)
         state.update(coefficient_offset=offset.cpu(), coefficient_offset_record=offset_record)
 
-    def real_rank_scores() -> Tensor:
-        verts = train_verts
-        return torch.cat([model.rank(verts[a : a + 256]) for a in range(0, len(verts), 256)])
-
     cal, record, scorer = fit_slider(
-        config, dataset, attributes, model.latent_dim, model.generator_meshes,
-        lambda z, r: model.critic(*model.charts(model.generator_meshes(z, r))).rank,
-        real_rank_scores, model.device,
-    )  # fmt: skip
+        config, dataset, attributes, model.latent_dim, model.generator_meshes, model.device
+    )
     state["config"] = config_to_dict(config)
     if isinstance(state.get("resolved"), dict):
         state["resolved"]["config"] = state["config"]
@@ -186,12 +165,3 @@ def recalibrate(
     out.parent.mkdir(parents=True, exist_ok=True)
     save_checkpoint(state, out)
     return {**record, "coefficient_offset": state["coefficient_offset_record"], "out": str(out)}
-
-
-@torch.no_grad()
-def real_rank_scores(D, data, norm) -> Tensor:
-    """The chart critic's rank scores of the training meshes of a run's ChartData, (N, A)."""
-    idx = data.train_meshes
-    parts = [D(*(x for x in norm.normalize(data.raw(idx[a : a + 256])) if x is not None)).rank
-             for a in range(0, len(idx), 256)]  # fmt: skip
-    return torch.cat(parts)

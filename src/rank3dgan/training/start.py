@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import torch
 
-from rank3dgan.models.autoencoder import CoefficientAutoencoder
 from rank3dgan.models.basis import LinearBasis
 from rank3dgan.models.latent_start import LatentStart
 from rank3dgan.trained.config import TrainConfig, TrainingError
@@ -16,12 +15,11 @@ def fit_latent_start(
     config: TrainConfig,
     basis: LinearBasis,
     data: ChartData,
-    autoencoder: CoefficientAutoencoder | None = None,
     attributes: tuple[str, ...] = (),
     scorer: AttributeScorer | None = None,
 ) -> LatentStart | None:
-    """The start fitted to the training meshes' leading whitened coefficients (their codes,
-    with a decoder); None without ``latent_skip``.
+    """The start fitted to the training meshes' leading whitened coefficients; None with
+    ``latent_start=none``.
 
     ``attributes``: the run's ranked attributes, whose real scores the ``conditional`` start
     regresses on, read by ``scorer`` (the run's dataset scorer; fitted
@@ -32,13 +30,10 @@ def fit_latent_start(
     Raises:
         TrainingError: too few training meshes for the start.
     """
-    if not config.latent_skip or basis is None:
+    if config.latent_start == "none" or basis is None:
         return None
     with torch.no_grad():
         values = basis.coefficients(data.verts[data.train_meshes].cpu())  # (N, K)
-        if autoencoder is not None:
-            device = next(autoencoder.parameters()).device
-            values = autoencoder.encode(values.to(device)).cpu()  # (N, D)
     m = min(config.latent_dim, values.shape[1])
     start = LatentStart(config.latent_start, m, len(attributes))
     scores = None

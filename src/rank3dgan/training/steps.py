@@ -59,11 +59,8 @@ class StepContext:
     """Real pairs per process (0 for an unconditional run)."""
     num_attributes: int
     real_coefficients: Tensor | None = None
-    """What the coefficient critic reads of every dataset mesh, (N, K) on the device: whitened
-    basis coefficients, or their decoder codes (N, D) under ``coefficient_critic_input=code``."""
-    coefficient_view: Callable[[Tensor], Tensor] | None = None
-    """G's coefficients (B, K) -> what the coefficient critic reads of them (None: as they
-    are; the frozen autoencoder's encoder under ``coefficient_critic_input=code``)."""
+    """The whitened basis coefficients of every dataset mesh, (N, K) on the device (what the
+    coefficient critic reads)."""
 
     scorer: AttributeScorer | None = None
     """The real-data scorer of the quantile loss (``quantile_weight`` > 0), on the device."""
@@ -72,14 +69,9 @@ class StepContext:
         """:func:`quantile_loss` with the run's scorer."""
         return quantile_loss(self.scorer, verts, r)
 
-    def critic_view(self, coefficients: Tensor) -> Tensor:
-        """G's coefficients as the coefficient critic reads them."""
-        view = self.coefficient_view
-        return coefficients if view is None else view(coefficients)
-
-    def real_charts(self, index: Tensor) -> tuple[Tensor, ...]:
-        """Normalised charts (and log-scales, when the normaliser has them) of meshes ``index``."""
-        return tuple(x for x in self.norm.normalize(self.data.raw(index)) if x is not None)
+    def real_charts(self, index: Tensor) -> Tensor:
+        """Normalised charts (B, K, 3, n, n) of meshes ``index``."""
+        return self.norm.normalize(self.data.raw(index))
 
 
 def quantile_loss(scorer: AttributeScorer, verts: Tensor, r: Tensor) -> Tensor:
@@ -140,48 +132,30 @@ def adversarial_generator_loss(cfg: TrainConfig, fake_scores: Tensor) -> Tensor:
     return wgan_generator_loss(fake_scores)
 
 
-def rank_ramp(cfg: TrainConfig, step: int) -> float:
-    """The factor on G's attribute terms at GAN step ``step`` (``rank_ramp_steps``)."""
-    if cfg.rank_ramp_steps <= 0:
-        return 1.0
-    return min(1.0, step / cfg.rank_ramp_steps)
-
-
-def critic_inputs(out) -> tuple[Tensor, ...]:
-    """The critic's inputs of a GeneratorOutput: its charts (and log-scales)."""
-    return (out.charts,) if out.log_scale is None else (out.charts, out.log_scale)
-
-
 def chart_critic_step(ctx: StepContext, G, D, opt: torch.optim.Optimizer) -> dict[str, Tensor]:
     """One step of the chart critic: WGAN-GP on singles + logistic rank loss on fresh real pairs.
 
     Returns:
         ``{"critic", "wgan", "gp"}`` and, with pairs, ``{"rank_real", "rank_i", "rank_j",
-        "labels"}`` (and ``"rank_gp"`` with ``rank_gp_weight``), detached.
+        "labels"}``, detached.
     """
     cfg, b, dev, gen = ctx.config, ctx.batch, ctx.device, ctx.generator
     real = ctx.real_charts(ctx.data.sample_meshes(b, gen))
     z, r = ctx.draw(b, gen)
     with torch.no_grad():
-        fake = critic_inputs(G(z, r))
+        fake = G(z, r).charts
     if ctx.pairs:
         i, j, labels = ctx.data.sample_pairs(ctx.pairs, gen)
         pairs = ctx.real_charts(torch.cat((i, j)))
     else:
-        pairs = tuple(x[:0] for x in real)
-    # One critic pass over real singles, generated singles and real pairs.
-    out = D(*(torch.cat(parts) for parts in zip(real, fake, pairs, strict=True)))
+        pairs = real[:0]
+    out = D(torch.cat((real, fake, pairs)))  # one pass: real singles, generated, real pairs
     alpha = torch.rand(b, generator=gen).to(dev)
     loss_wgan, loss_gp = adversarial_critic_terms(
-        cfg, lambda *x: D(*x).score, real, fake, out.score[:b], out.score[b : 2 * b], alpha
+        cfg, lambda x: D(x).score, (real,), (fake,), out.score[:b], out.score[b : 2 * b], alpha
     )
     loss = loss_wgan + loss_gp
     logs: dict[str, Tensor] = {"wgan": loss_wgan, "gp": loss_gp}
-    if ctx.pairs and cfg.rank_gp_weight > 0:
-        logs["rank_gp"] = gradient_penalty(
-            lambda *x: D(*x).rank.sum(1), real, fake, cfg.rank_gp_weight, alpha, 0.0
-        )
-        loss = loss + logs["rank_gp"]
     if ctx.pairs:
         rank_i, rank_j = out.rank[2 * b :].chunk(2)
         labels = labels.to(dev)
@@ -208,7 +182,7 @@ def coefficient_critic_step(
     real = ctx.real_coefficients[ctx.data.sample_meshes(b, gen).to(dev)]  # (b, K)
     z, r = ctx.draw(b, gen)
     with torch.no_grad():
-        fake = ctx.critic_view(G.coefficients(z, r))  # no charts: the critic does not read them
+        fake = G.coefficients(z, r)  # no charts: the critic does not read them
     alpha = torch.rand(b, generator=gen).to(dev)
     loss_wgan, loss_gp = adversarial_critic_terms(
         cfg, lambda x: Dc(x).score, (real,), (fake,), Dc(real).score, Dc(fake).score, alpha
@@ -232,7 +206,6 @@ def generator_step(
     Dc,
     opt: torch.optim.Optimizer,
     use_chart_critic: bool,
-    attribute_scale: float = 1.0,
 ) -> dict[str, Tensor]:
     """One generator step: fool the critics and order generated pairs by r.
 
@@ -244,7 +217,6 @@ def generator_step(
         Dc: the coefficient critic or None.
         use_chart_critic: add the chart critic's WGAN and rank terms (every
             ``chart_critic_every`` steps).
-        attribute_scale: factor on the rank and quantile weights (:func:`rank_ramp`).
 
     Returns:
         ``{"generator"}`` and the terms that are on (``"rank_fake"``, ``"coef_generator"``,
@@ -265,26 +237,26 @@ def generator_step(
     logs: dict[str, Tensor] = {}
     r1, r2 = r[:half], r[half : 2 * half]
     if use_chart_critic:
-        scored = D(*critic_inputs(out))
+        scored = D(out.charts)
         loss = loss + adversarial_generator_loss(cfg, scored.score)
         if ctx.num_attributes:
             logs["rank_fake"] = generator_ranking_loss(
                 scored.rank[:half], scored.rank[half : 2 * half], r1, r2
             )
-            loss = loss + attribute_scale * cfg.rank_weight * logs["rank_fake"]
+            loss = loss + logs["rank_fake"]  # nu = 1, the paper's
             logs.update(g_rank_1=scored.rank[:half], g_rank_2=scored.rank[half : 2 * half])
     if Dc is not None:
-        scored = Dc(ctx.critic_view(out.coefficients))
+        scored = Dc(out.coefficients)
         logs["coef_generator"] = adversarial_generator_loss(cfg, scored.score)
         loss = loss + cfg.coefficient_critic_weight * logs["coef_generator"]
         if ctx.num_attributes and cfg.coefficient_rank_weight > 0:
             logs["coef_rank_fake"] = generator_ranking_loss(
                 scored.rank[:half], scored.rank[half : 2 * half], r1, r2
             )
-            loss = loss + attribute_scale * cfg.coefficient_rank_weight * logs["coef_rank_fake"]
+            loss = loss + cfg.coefficient_rank_weight * logs["coef_rank_fake"]
     if cfg.quantile_weight > 0 and ctx.num_attributes:
         logs["quantile"] = ctx.quantile_loss(out.verts, r)
-        loss = loss + attribute_scale * cfg.quantile_weight * logs["quantile"]
+        loss = loss + cfg.quantile_weight * logs["quantile"]
     if cfg.least_change_weight > 0 and ctx.num_attributes:
         c = out.coefficients
         start_path = getattr(G, "start_path", None)  # a conditional start's own slider
@@ -303,26 +275,22 @@ def generator_step(
 def encoder_step(
     ctx: StepContext, G_ema, E, opt: torch.optim.Optimizer, generator: torch.Generator
 ) -> dict[str, Tensor]:
-    """One encoder step, G frozen: ||G(E(x)) - x||^2 on real charts, plus
-    ``encoder_latent_weight`` ||E(G(z, r)) - (z, r)||^2 on generated ones.
+    """One encoder step, G frozen: ||G(E(x)) - x||^2 on real charts plus
+    ||E(G(z, r)) - (z, r)||^2 on generated ones (which anchors r, as RankCGAN's encoder).
 
     Returns:
-        ``{"loss", "reconstruction"}`` (+ ``"latent"``), detached.
+        ``{"loss", "reconstruction", "latent"}``, detached.
     """
-    cfg = ctx.config
     x = ctx.real_charts(ctx.data.sample_meshes(ctx.batch, generator))
-    z, r = E(*x)
-    rec = critic_inputs(G_ema(z, r))
-    loss_rec = sum(F.mse_loss(a, b) for a, b in zip(rec, x, strict=True))
-    loss = loss_rec
-    logs = {"reconstruction": loss_rec}
-    if cfg.encoder_latent_weight > 0:
-        zs, rs = ctx.draw(ctx.batch, generator)
-        with torch.no_grad():
-            fake = critic_inputs(G_ema(zs, rs))
-        ze, re = E(*fake)
-        logs["latent"] = F.mse_loss(torch.cat((ze, re), 1), torch.cat((zs, rs), 1))
-        loss = loss + cfg.encoder_latent_weight * logs["latent"]
+    z, r = E(x)
+    loss_rec = F.mse_loss(G_ema(z, r).charts, x)
+    zs, rs = ctx.draw(ctx.batch, generator)
+    with torch.no_grad():
+        fake = G_ema(zs, rs).charts
+    ze, re = E(fake)
+    loss_latent = F.mse_loss(torch.cat((ze, re), 1), torch.cat((zs, rs), 1))
+    loss = loss_rec + loss_latent
+    logs = {"reconstruction": loss_rec, "latent": loss_latent}
     _apply(loss, opt, E, ctx.process)
     logs["loss"] = loss
     return {k: v.detach() for k, v in logs.items()}
@@ -351,4 +319,4 @@ def generated_meshes(out, norm: ChartNormalizer, lift: torch.Tensor) -> torch.Te
 
     if out.verts is not None:
         return out.verts
-    return lift_charts(lift, norm.denormalize(out.charts, out.log_scale))
+    return lift_charts(lift, norm.denormalize(out.charts))

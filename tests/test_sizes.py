@@ -10,24 +10,10 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
-import pytest
-
 SRC = Path(__file__).resolve().parents[1] / "src"
 PACKAGE = SRC / "rank3dgan"
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 100
-
-ALLOWED: dict[str, int] = {
-    # Offenders not yet split, each with its length when it was listed. The list may only
-    # shrink: an entry fails once its code grows past the length given, and once it fits the
-    # limit (then delete the entry). Keys: path under src/rank3dgan, "::", qualified name.
-    "apps/edit.py::edit": 110,
-    "baselines/atlasnet.py::train_atlasnet": 122,
-    "baselines/voxel.py::train_voxel": 101,
-    "data/prepare.py::prepare_dataset": 145,
-    "evaluation/fcn.py::train_fcn": 113,
-}
-"""Functions or modules (key: the path alone) allowed past the limit, at most this long."""
 
 
 def modules() -> list[Path]:
@@ -81,17 +67,6 @@ def test_no_module_or_function_is_too_long():
     too_long = [
         f"{name}: {length} lines (limit {limit})"
         for name, (length, limit) in found.items()
-        if length > limit and name not in ALLOWED
+        if length > limit
     ]
     assert not too_long, "split these (STYLE.md):\n" + "\n".join(too_long)
-
-
-@pytest.mark.parametrize("name", sorted(ALLOWED))
-def test_the_allow_list_only_shrinks(name):
-    found = sizes()
-    assert name in found, f"{name} is gone: delete its ALLOWED entry"
-    length, limit = found[name]
-    assert length <= ALLOWED[name], (
-        f"{name} grew to {length} lines (listed at {ALLOWED[name]}): split it instead"
-    )
-    assert length > limit, f"{name} is {length} lines, within the limit: delete its ALLOWED entry"

@@ -126,29 +126,9 @@ def edit(
             path = write_mesh(verts[0], loaded.model.faces, out, fmt)
             return GenerateResult(out=Path(out), files=[path], verts=verts, info=info)
         stems = [f"edited-{r_tag(name, to)}"]
-        grid = {
-            "rows": 1,
-            "cols": 2,
-            "cells": ["input", 0],
-            "labels": [f"input (encoded {r_label(name, raw)})", f"edited {r_label(name, to)}"],
-        }
+        grid = _edited_grid(name, raw, to)
     else:
-        down = torch.linspace(-1.0, start, steps)
-        up = torch.linspace(start, 1.0, steps)
-        # (1 + 2K, A): the reconstruction G(E(x)) with the raw r*, then the sweeps
-        r = r_star.repeat(1 + 2 * steps, 1)
-        r[1 : 1 + steps, column] = down
-        r[1 + steps :, column] = up
-        verts = loaded.meshes(z.expand(len(r), -1), r)
-        stems = ["reconstruction"]
-        stems += [f"down-{k:02d}-{r_tag(name, float(v))}" for k, v in enumerate(down)]
-        stems += [f"up-{k:02d}-{r_tag(name, float(v))}" for k, v in enumerate(up)]
-        labels = [f"input (encoded {r_label(name, raw)})"]
-        labels += [r_label(name, float(v)) for v in down]
-        labels += [f"reconstruction ({r_label(name, raw)})"]
-        labels += [r_label(name, float(v)) for v in up]
-        cells = ["input", *range(1, 1 + steps), 0, *range(1 + steps, 1 + 2 * steps)]
-        grid = {"rows": 2, "cols": steps + 1, "cells": cells, "labels": labels}
+        r, verts, stems, grid = _sweeps(loaded, z, r_star, column, raw, start, steps)
     record = latents_record(
         loaded,
         "edit",
@@ -165,6 +145,55 @@ def edit(
             stage, loaded, meshes, stems, fmt, grid, record, {"input": verts_in}, size
         )
     return GenerateResult.folder(out, files, drawn, verts, info)
+
+
+def _edited_grid(name: str, raw: float, to: float) -> dict:
+    """grid.png of ``edit --to`` into a folder: the input, then the edited mesh."""
+    return {
+        "rows": 1,
+        "cols": 2,
+        "cells": ["input", 0],
+        "labels": [f"input (encoded {r_label(name, raw)})", f"edited {r_label(name, to)}"],
+    }
+
+
+def _sweeps(
+    loaded: LoadedModel,
+    z: torch.Tensor,
+    r_star: torch.Tensor,
+    column: int,
+    raw: float,
+    start: float,
+    steps: int,
+) -> tuple[torch.Tensor, np.ndarray, list[str], dict]:
+    """The reconstruction and the two sweeps of ``edit`` without ``to``.
+
+    Args:
+        z: (1, latent_dim) z*; r_star: (1, A) r* (raw); column: the attribute swept.
+        raw: r*[column] as encoded; start: it clipped to [-1, 1], where both sweeps meet.
+        steps: K, meshes per sweep.
+
+    Returns:
+        r (1 + 2K, A), the meshes (1 + 2K, V, 3), their file stems and the grid.png layout.
+    """
+    name = loaded.attribute_names[column]
+    down = torch.linspace(-1.0, start, steps)
+    up = torch.linspace(start, 1.0, steps)
+    # (1 + 2K, A): the reconstruction G(E(x)) with the raw r*, then the sweeps
+    r = r_star.repeat(1 + 2 * steps, 1)
+    r[1 : 1 + steps, column] = down
+    r[1 + steps :, column] = up
+    verts = loaded.meshes(z.expand(len(r), -1), r)
+    stems = ["reconstruction"]
+    stems += [f"down-{k:02d}-{r_tag(name, float(v))}" for k, v in enumerate(down)]
+    stems += [f"up-{k:02d}-{r_tag(name, float(v))}" for k, v in enumerate(up)]
+    labels = [f"input (encoded {r_label(name, raw)})"]
+    labels += [r_label(name, float(v)) for v in down]
+    labels += [f"reconstruction ({r_label(name, raw)})"]
+    labels += [r_label(name, float(v)) for v in up]
+    cells = ["input", *range(1, 1 + steps), 0, *range(1 + steps, 1 + 2 * steps)]
+    grid = {"rows": 2, "cols": steps + 1, "cells": cells, "labels": labels}
+    return r, verts, stems, grid
 
 
 def transfer(

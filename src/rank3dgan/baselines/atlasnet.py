@@ -185,6 +185,105 @@ def _progress(log: Callable[[str], None] | None, phase: str, step: int, total: i
     log(f"{phase} step {step}/{total} {parts} {(time.perf_counter() - started) / step:.3f} s/step")
 
 
+def _train_ranker(
+    ranker: PointNet,
+    x_all: Tensor,
+    pairs: tuple[Tensor, Tensor, Tensor],
+    config: AtlasNetConfig,
+    gen: torch.Generator,
+    log: Callable[[str], None] | None,
+) -> float:
+    """Phase 1: the ranker learns the training pairs (i, j, labels) on random point subsets.
+
+    Args:
+        ranker: the PointNet ranker, on the device of ``x_all``.
+        x_all: (N, points, 3) every mesh's cloud in box units.
+        pairs: the training pairs' mesh indices (P,), (P,) and labels (P, A), on the CPU.
+        config: the settings.
+        gen: the training's random stream (batches and subsets draw from it in order).
+        log: progress lines.
+
+    Returns:
+        The mean ranking loss of the last 50 steps (NaN without steps).
+    """
+    dev = x_all.device
+    pi, pj, plabels = pairs
+    b, npts = config.batch_size, config.train_points
+    ranker.train()
+    opt = torch.optim.Adam(ranker.parameters(), lr=config.lr)
+    losses = {"rank": deque(maxlen=50)}
+    phase_start = time.perf_counter()
+    for step in range(1, config.ranker_steps + 1):
+        pick = torch.randint(len(pi), (b,), generator=gen)
+        sub = torch.randperm(config.points, generator=gen)[:npts].to(dev)
+        pair = torch.cat([pi[pick], pj[pick]]).to(dev)
+        s = ranker(x_all[pair][:, sub])  # (2B, A)
+        loss = ranking_loss(s[:b], s[b:], plabels[pick].to(dev))
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        losses["rank"].append(loss.item())
+        _progress(log, "ranker", step, config.ranker_steps, losses, phase_start, config.log_every)
+    return float(np.mean(losses["rank"])) if losses["rank"] else float("nan")
+
+
+def _train_autoencoder(
+    encoder: PointNet,
+    decoder: PatchDecoder,
+    ranker: PointNet,
+    x_all: Tensor,
+    r_all: Tensor,
+    train: np.ndarray,
+    config: AtlasNetConfig,
+    gen: torch.Generator,
+    log: Callable[[str], None] | None,
+) -> dict[str, deque]:
+    """Phase 2: Chamfer to the input at its own r, plus nu times the ranking loss of r1 vs r2
+    on one code, judged by the frozen ranker.
+
+    Args:
+        encoder, decoder: the networks that learn, on the device of ``x_all``.
+        ranker: the frozen ranker.
+        x_all: (N, points, 3) every mesh's cloud in box units.
+        r_all: (N, A) each training mesh's r = 2 level - 1 (zero elsewhere).
+        train: (N_train,) indices of the training meshes.
+        config: the settings.
+        gen: the training's random stream, continuing from phase 1.
+        log: progress lines.
+
+    Returns:
+        The last 50 steps' losses, under "chamfer" (box units) and "rank".
+    """
+    dev = x_all.device
+    b, npts, attributes = config.batch_size, config.train_points, r_all.shape[1]
+    encoder.train()
+    decoder.train()
+    opt = torch.optim.Adam([*encoder.parameters(), *decoder.parameters()], lr=config.lr)
+    losses = {"chamfer": deque(maxlen=50), "rank": deque(maxlen=50)}
+    per_patch = npts // config.patches
+    phase_start = time.perf_counter()
+    for step in range(1, config.steps + 1):
+        pick = torch.from_numpy(train)[torch.randint(len(train), (b,), generator=gen)].to(dev)
+        sub = torch.randperm(config.points, generator=gen)[:npts].to(dev)
+        x = x_all[pick][:, sub]  # (B, P, 3)
+        uv = torch.rand(config.patches, per_patch, 2, generator=gen).to(dev)
+        r12 = (torch.rand(2 * b, attributes, generator=gen) * 2 - 1).to(dev)  # (2B, A)
+        code = encoder(x)  # (B, L)
+        latent = torch.cat([code.repeat(3, 1), torch.cat([r_all[pick], r12])], dim=1)
+        y = decoder(latent, uv).reshape(3 * b, -1, 3)  # (3B, K n, 3): x's r, then r1, r2
+        rec = chamfer_loss(y[:b], x).mean()
+        s = ranker(y[b:])  # (2B, A)
+        rank = generator_ranking_loss(s[:b], s[b:], r12[:b], r12[b:])
+        loss = rec + config.rank_weight * rank
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        losses["chamfer"].append(rec.item())
+        losses["rank"].append(rank.item())
+        _progress(log, "atlasnet", step, config.steps, losses, phase_start, config.log_every)
+    return losses
+
+
 def train_atlasnet(
     dataset: Any,
     config: AtlasNetConfig,
@@ -219,7 +318,7 @@ def train_atlasnet(
     train = np.flatnonzero(np.asarray(dataset.mesh_split) == 0)
     if len(train) < 2:
         raise BaselineError(f"{dataset.path}: AtlasNet needs at least 2 training meshes")
-    pi, pj, plabels = (torch.from_numpy(a) for a in training_pairs(dataset, split=0))
+    pairs = tuple(torch.from_numpy(a) for a in training_pairs(dataset, split=0))
     clouds = sample_clouds(dataset.verts, np.asarray(dataset.faces), config.points, config.seed)
     centre, half = fit_box(clouds[train])
     box_centre, box_half = torch.tensor(centre).float(), torch.tensor(half).float()
@@ -228,25 +327,10 @@ def train_atlasnet(
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(config.seed)
         encoder, decoder, ranker = (n.to(dev) for n in build_networks(config, len(names)))
-    b, npts = config.batch_size, config.train_points
+    npts = config.train_points
 
     # Phase 1: the ranker learns the training pairs, then is frozen.
-    ranker.train()
-    opt = torch.optim.Adam(ranker.parameters(), lr=config.lr)
-    losses = {"rank": deque(maxlen=50)}
-    phase_start = time.perf_counter()
-    for step in range(1, config.ranker_steps + 1):
-        pick = torch.randint(len(pi), (b,), generator=gen)
-        sub = torch.randperm(config.points, generator=gen)[:npts].to(dev)
-        pair = torch.cat([pi[pick], pj[pick]]).to(dev)
-        s = ranker(x_all[pair][:, sub])  # (2B, A)
-        loss = ranking_loss(s[:b], s[b:], plabels[pick].to(dev))
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        losses["rank"].append(loss.item())
-        _progress(log, "ranker", step, config.ranker_steps, losses, phase_start, config.log_every)
-    ranker_loss = float(np.mean(losses["rank"])) if losses["rank"] else float("nan")
+    ranker_loss = _train_ranker(ranker, x_all, pairs, config, gen, log)
     ranker.requires_grad_(False)
     scores = _apply(ranker, x_all[:, :npts])  # (N, A), as every later score: npts points
     real_scores = scores[torch.from_numpy(train).to(dev)]
@@ -254,31 +338,7 @@ def train_atlasnet(
     r_all[torch.from_numpy(train).to(dev)] = 2 * score_levels(real_scores, real_scores) - 1
 
     # Phase 2: Chamfer to the input at its own r, plus the ranking loss of r1 vs r2 on one code.
-    encoder.train()
-    decoder.train()
-    opt = torch.optim.Adam([*encoder.parameters(), *decoder.parameters()], lr=config.lr)
-    losses = {"chamfer": deque(maxlen=50), "rank": deque(maxlen=50)}
-    per_patch = npts // config.patches
-    phase_start = time.perf_counter()
-    for step in range(1, config.steps + 1):
-        pick = torch.from_numpy(train)[torch.randint(len(train), (b,), generator=gen)].to(dev)
-        sub = torch.randperm(config.points, generator=gen)[:npts].to(dev)
-        x = x_all[pick][:, sub]  # (B, P, 3)
-        uv = torch.rand(config.patches, per_patch, 2, generator=gen).to(dev)
-        r12 = (torch.rand(2 * b, len(names), generator=gen) * 2 - 1).to(dev)  # (2B, A)
-        code = encoder(x)  # (B, L)
-        latent = torch.cat([code.repeat(3, 1), torch.cat([r_all[pick], r12])], dim=1)
-        y = decoder(latent, uv).reshape(3 * b, -1, 3)  # (3B, K n, 3): x's r, then r1, r2
-        rec = chamfer_loss(y[:b], x).mean()
-        s = ranker(y[b:])  # (2B, A)
-        rank = generator_ranking_loss(s[:b], s[b:], r12[:b], r12[b:])
-        loss = rec + config.rank_weight * rank
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        losses["chamfer"].append(rec.item())
-        losses["rank"].append(rank.item())
-        _progress(log, "atlasnet", step, config.steps, losses, phase_start, config.log_every)
+    losses = _train_autoencoder(encoder, decoder, ranker, x_all, r_all, train, config, gen, log)
 
     codes = _apply(encoder, x_all[torch.from_numpy(train).to(dev), :npts])  # (N_train, L)
     decoder.eval()

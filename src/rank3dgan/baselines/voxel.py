@@ -150,6 +150,76 @@ def voxelize_all(
     return out
 
 
+def _real(grids: Tensor, idx: np.ndarray, dev: torch.device) -> Tensor:
+    """(N, R, R, R) uint8 grids, (B,) indices -> (B, 1, R, R, R) float32 on ``dev``."""
+    return grids[idx].to(dev, torch.float32)[:, None]
+
+
+def _draw(n: int, latent_dim: int, num_attr: int, dev: torch.device) -> tuple[Tensor, Tensor]:
+    """z ~ N(0, I) (n, latent_dim) and r ~ U(-1, 1) (n, A), from the global torch stream."""
+    return torch.randn(n, latent_dim, device=dev), torch.rand(n, num_attr, device=dev) * 2 - 1
+
+
+def _critic_step(
+    G: VoxelGenerator,
+    D: VoxelCritic,
+    opt_d: torch.optim.Optimizer,
+    grids: Tensor,
+    train: np.ndarray,
+    pairs: tuple[np.ndarray, np.ndarray, np.ndarray],
+    rng: np.random.Generator,
+    config: VoxelConfig,
+    num_attr: int,
+) -> tuple[Tensor, Tensor]:
+    """One D step: WGAN-GP on real vs G's grids plus the rank loss of D's rank head on real
+    pairs (i (P,), j (P,), labels (P, A)), with A = ``num_attr``. Returns the two losses."""
+    dev = next(D.parameters()).device
+    i_pairs, j_pairs, labels = pairs
+    b = config.batch_size
+    x = _real(grids, rng.choice(train, size=b), dev)
+    with torch.no_grad():
+        fake = G(*_draw(b, config.latent_dim, num_attr, dev))
+    score_real, _ = D(x)
+    score_fake, _ = D(fake)
+    loss_d = wgan_critic_loss(score_real, score_fake)
+    loss_d = loss_d + gradient_penalty(lambda v: D(v)[0], x, fake, config.gp_weight)
+    p = rng.integers(0, len(i_pairs), size=b // 2)
+    _, rank = D(torch.cat((_real(grids, i_pairs[p], dev), _real(grids, j_pairs[p], dev))))
+    rank_i, rank_j = rank.chunk(2)
+    lab = torch.from_numpy(labels[p]).to(dev)
+    loss_rank = ranking_loss(rank_i, rank_j, lab) if num_attr else torch.zeros((), device=dev)
+    opt_d.zero_grad(set_to_none=True)
+    (loss_d + loss_rank).backward()
+    opt_d.step()
+    return loss_d, loss_rank
+
+
+def _generator_step(
+    G: VoxelGenerator,
+    D: VoxelCritic,
+    opt_g: torch.optim.Optimizer,
+    config: VoxelConfig,
+    num_attr: int,
+) -> Tensor:
+    """One G step: the WGAN loss plus nu times the rank loss of G(z, r1) vs G(z, r2) (one z),
+    with D frozen. Returns the loss."""
+    dev = next(G.parameters()).device
+    b = config.batch_size
+    z, r1 = _draw(b // 2, config.latent_dim, num_attr, dev)
+    _, r2 = _draw(b // 2, config.latent_dim, num_attr, dev)
+    D.requires_grad_(False)
+    score, rank = D(G(torch.cat((z, z)), torch.cat((r1, r2))))
+    loss_g = wgan_generator_loss(score)
+    if num_attr:
+        rank_1, rank_2 = rank.chunk(2)
+        loss_g = loss_g + config.rank_weight * generator_ranking_loss(rank_1, rank_2, r1, r2)
+    opt_g.zero_grad(set_to_none=True)
+    loss_g.backward()
+    opt_g.step()
+    D.requires_grad_(True)
+    return loss_g
+
+
 def train_voxel(
     dataset: Any,
     config: VoxelConfig,
@@ -171,7 +241,7 @@ def train_voxel(
     dev = torch.device(device)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
-    i_pairs, j_pairs, labels = training_pairs(dataset, split=0)
+    pairs = training_pairs(dataset, split=0)
     train = np.flatnonzero(dataset.mesh_split == 0)
     verts = np.asarray(dataset.verts)
     lo, hi = grid_box(verts[train], config.margin)
@@ -182,48 +252,13 @@ def train_voxel(
     D = VoxelCritic(num_attr, config.widths).to(dev)
     opt_g = torch.optim.Adam(G.parameters(), lr=config.lr, betas=config.betas)
     opt_d = torch.optim.Adam(D.parameters(), lr=config.lr, betas=config.betas)
-    b = config.batch_size
-
-    def real(idx: np.ndarray) -> Tensor:
-        return grids[idx].to(dev, torch.float32)[:, None]
-
-    def draw(n: int) -> tuple[Tensor, Tensor]:
-        return torch.randn(n, config.latent_dim, device=dev), torch.rand(
-            n, num_attr, device=dev
-        ) * 2 - 1
-
     losses: dict[str, float] = {}
     for step in range(1, config.steps + 1):
         for _ in range(config.critic_steps):
-            x = real(rng.choice(train, size=b))
-            with torch.no_grad():
-                fake = G(*draw(b))
-            score_real, _ = D(x)
-            score_fake, _ = D(fake)
-            loss_d = wgan_critic_loss(score_real, score_fake)
-            loss_d = loss_d + gradient_penalty(lambda v: D(v)[0], x, fake, config.gp_weight)
-            p = rng.integers(0, len(i_pairs), size=b // 2)
-            _, rank = D(torch.cat((real(i_pairs[p]), real(j_pairs[p]))))
-            rank_i, rank_j = rank.chunk(2)
-            lab = torch.from_numpy(labels[p]).to(dev)
-            loss_rank = (
-                ranking_loss(rank_i, rank_j, lab) if num_attr else torch.zeros((), device=dev)
+            loss_d, loss_rank = _critic_step(
+                G, D, opt_d, grids, train, pairs, rng, config, num_attr
             )
-            opt_d.zero_grad(set_to_none=True)
-            (loss_d + loss_rank).backward()
-            opt_d.step()
-        z, r1 = draw(b // 2)
-        _, r2 = draw(b // 2)
-        D.requires_grad_(False)
-        score, rank = D(G(torch.cat((z, z)), torch.cat((r1, r2))))
-        loss_g = wgan_generator_loss(score)
-        if num_attr:
-            rank_1, rank_2 = rank.chunk(2)
-            loss_g = loss_g + config.rank_weight * generator_ranking_loss(rank_1, rank_2, r1, r2)
-        opt_g.zero_grad(set_to_none=True)
-        loss_g.backward()
-        opt_g.step()
-        D.requires_grad_(True)
+        loss_g = _generator_step(G, D, opt_g, config, num_attr)
         losses = {"d": loss_d.item(), "d_rank": loss_rank.item(), "g": loss_g.item()}
         if log is not None and (step % config.log_every == 0 or step == config.steps):
             rate = (time.perf_counter() - start - voxel_seconds) / step

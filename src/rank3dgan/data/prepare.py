@@ -18,7 +18,7 @@ from rank3dgan.data.errors import DatasetError, DatasetWarning, SourceError
 from rank3dgan.data.pair_split import crossing, dropped_answers_message, split_meshes_for_pairs
 from rank3dgan.data.pairs import TRAIN, Pairs, make_pairs, split_given_pairs, split_meshes
 from rank3dgan.data.registry import get_source
-from rank3dgan.data.source import MeshSource, Samples
+from rank3dgan.data.source import MeshSource, Samples, Template
 
 # (meshes, pairs) as in the paper's Table 1 (bodies 15,000 / 5,000; faces 5,000 / 5,000).
 DEFAULT_COUNTS = {
@@ -73,6 +73,67 @@ def prepare_dataset(
     Returns:
         The written dataset, loaded and validated.
     """
+    src, name, n_meshes, n_pairs, attributes = _resolve_source(
+        source, source_options, n_meshes, n_pairs, attributes, pair_gap
+    )
+    seeds = np.random.SeedSequence(seed).spawn(3)
+    rng_sample, rng_split, rng_pairs = (np.random.default_rng(s) for s in seeds)
+    template = src.template()
+    samples = src.sample(n_meshes, attributes, rng_sample)
+    n = len(samples.params)
+    attr = samples.attributes.copy()
+
+    with DatasetWriter(out_dir, overwrite=overwrite) as writer:
+        _write_meshes(writer, src, name, samples, attr, len(template.verts), batch, progress)
+
+        dropped = 0
+        if samples.pairs is not None:
+            if pair_gap is not None:
+                raise SourceError(
+                    f"source {name} brings its own comparisons; drop the pair gap (--pair-gap)"
+                )
+            # called from here, not from a helper: its warning's stacklevel names our caller
+            mesh_split, pairs, dropped = _split_own_pairs(
+                samples, n, n_pairs, holdout, label_noise, rng_split, rng_pairs
+            )
+        else:
+            mesh_split = split_meshes(n, holdout, rng_split)
+            pairs = make_pairs(
+                samples.ends,
+                attr,
+                mesh_split,
+                n_pairs,
+                holdout,
+                label_noise,
+                rng_pairs,
+                min_gap=pair_gap,
+            )
+
+        meta = _metadata(
+            name, source_options, samples, template, pairs, mesh_split, dropped,
+            seed=seed, holdout=holdout, label_noise=label_noise, pair_gap=pair_gap,
+            chart_size=chart_size,
+        )  # fmt: skip
+        path = writer.commit(
+            template.verts, template.faces, attr, samples.params, pairs, mesh_split,
+            template.part_labels, meta,
+        )  # fmt: skip
+    return load_dataset(path)
+
+
+def _resolve_source(
+    source: str | MeshSource,
+    source_options: dict[str, Any] | None,
+    n_meshes: int | None,
+    n_pairs: int | None,
+    attributes: tuple[str, ...] | list[str] | None,
+    pair_gap: float | None,
+) -> tuple[MeshSource, str, int | None, int | None, tuple[str, ...]]:
+    """The source object, its name, and the counts and attributes with their defaults filled in.
+
+    Raises:
+        SourceError: fewer than 2 meshes, a negative number of pairs, a pair gap outside (0, 0.5].
+    """
     if isinstance(source, str):
         name = source
         src = get_source(source, **(source_options or {}))
@@ -92,89 +153,95 @@ def prepare_dataset(
         raise SourceError(f"number of pairs must be >= 0, got {n_pairs}")
     if pair_gap is not None and not 0.0 < pair_gap <= 0.5:
         raise SourceError(f"the pairs' minimum quantile gap must be in (0, 0.5], got {pair_gap}")
+    return src, name, n_meshes, n_pairs, attributes
 
-    seeds = np.random.SeedSequence(seed).spawn(3)
-    rng_sample, rng_split, rng_pairs = (np.random.default_rng(s) for s in seeds)
-    template = src.template()
-    samples = src.sample(n_meshes, attributes, rng_sample)
+
+def _write_meshes(
+    writer: DatasetWriter,
+    src: MeshSource,
+    name: str,
+    samples: Samples,
+    attr: np.ndarray,
+    n_verts: int,
+    batch: int,
+    progress: Callable[[int, int], None] | None,
+) -> None:
+    """Generate the meshes batch by batch into the writer's (N, V, 3) array.
+
+    Where the source can measure its meshes, the NaN entries of the (N, A) ``attr`` are filled
+    in place with the measured values.
+
+    Raises:
+        DatasetError: a batch of the wrong shape or with non-finite coordinates.
+    """
     attributes = samples.attribute_names
     n = len(samples.params)
-    n_verts = len(template.verts)
-    attr = samples.attributes.copy()
     measure = getattr(src, "measure", None)
+    verts = writer.open_verts(n, n_verts)
+    for s in range(0, n, batch):
+        chunk = src.vertices(samples.params[s : s + batch])
+        if chunk.shape != (len(chunk), n_verts, 3) or not np.isfinite(chunk).all():
+            raise DatasetError(f"source {name} gave bad meshes {chunk.shape} at index {s}")
+        verts[s : s + len(chunk)] = chunk
+        if measure is not None:
+            measured = measure(chunk, attributes)
+            fill = np.isnan(attr[s : s + len(chunk)])
+            attr[s : s + len(chunk)][fill] = measured[fill]
+        if progress is not None:
+            progress(min(s + batch, n), n)
 
-    with DatasetWriter(out_dir, overwrite=overwrite) as writer:
-        verts = writer.open_verts(n, n_verts)
-        for s in range(0, n, batch):
-            chunk = src.vertices(samples.params[s : s + batch])
-            if chunk.shape != (len(chunk), n_verts, 3) or not np.isfinite(chunk).all():
-                raise DatasetError(f"source {name} gave bad meshes {chunk.shape} at index {s}")
-            verts[s : s + len(chunk)] = chunk
-            if measure is not None:
-                measured = measure(chunk, attributes)
-                fill = np.isnan(attr[s : s + len(chunk)])
-                attr[s : s + len(chunk)][fill] = measured[fill]
-            if progress is not None:
-                progress(min(s + batch, n), n)
 
-        dropped = 0
-        if samples.pairs is not None:
-            if pair_gap is not None:
-                raise SourceError(
-                    f"source {name} brings its own comparisons; drop the pair gap (--pair-gap)"
-                )
-            mesh_split, pairs, dropped = _split_own_pairs(
-                samples, n, n_pairs, holdout, label_noise, rng_split, rng_pairs
-            )
-        else:
-            mesh_split = split_meshes(n, holdout, rng_split)
-            pairs = make_pairs(
-                samples.ends,
-                attr,
-                mesh_split,
-                n_pairs,
-                holdout,
-                label_noise,
-                rng_pairs,
-                min_gap=pair_gap,
-            )
+def _metadata(
+    name: str,
+    source_options: dict[str, Any] | None,
+    samples: Samples,
+    template: Template,
+    pairs: Pairs,
+    mesh_split: np.ndarray,
+    dropped: int,
+    *,
+    seed: int,
+    holdout: float,
+    label_noise: float,
+    pair_gap: float | None,
+    chart_size: int | None,
+) -> dict[str, Any]:
+    """The dataset's meta.json record: what was built, from what, with which settings.
 
-        n_train = int((pairs.split == TRAIN).sum())
-        meta = {
-            "format": FORMAT,
-            "version": VERSION,
-            "source": name,
-            "source_options": {k: str(v) for k, v in (source_options or {}).items()},
-            "attribute_names": list(attributes),
-            "attribute_units": list(samples.attribute_units),
-            "param_names": list(samples.param_names),
-            "part_names": list(template.part_names),
-            "counts": {
-                "meshes": n,
-                "vertices": n_verts,
-                "faces": len(template.faces),
-                "pairs": len(pairs),
-                "pairs_train": n_train,
-                "pairs_holdout": len(pairs) - n_train,
-                "pairs_dropped_across_split": dropped,
-                "meshes_train": int((mesh_split == TRAIN).sum()),
-                "meshes_holdout": int((mesh_split != TRAIN).sum()),
-                "labels_flipped": int(pairs.flipped.sum()),
-            },
-            "seed": seed,
-            "holdout": holdout,
-            "label_noise": label_noise,
-            "pairs_from": "ends" if pair_gap is None else f"range, quantile gap >= {pair_gap}",
-            "chart_size": int(chart_size or template.chart_size),
-            "structure": template.structure.to_json(),
-            "sampling": samples.info,
-            "provenance": _provenance(name),
-        }
-        path = writer.commit(
-            template.verts, template.faces, attr, samples.params, pairs, mesh_split,
-            template.part_labels, meta,
-        )  # fmt: skip
-    return load_dataset(path)
+    Args:
+        mesh_split: (N,) split of each mesh; ``dropped``: pairs dropped across the split.
+    """
+    n_train = int((pairs.split == TRAIN).sum())
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "source": name,
+        "source_options": {k: str(v) for k, v in (source_options or {}).items()},
+        "attribute_names": list(samples.attribute_names),
+        "attribute_units": list(samples.attribute_units),
+        "param_names": list(samples.param_names),
+        "part_names": list(template.part_names),
+        "counts": {
+            "meshes": len(samples.params),
+            "vertices": len(template.verts),
+            "faces": len(template.faces),
+            "pairs": len(pairs),
+            "pairs_train": n_train,
+            "pairs_holdout": len(pairs) - n_train,
+            "pairs_dropped_across_split": dropped,
+            "meshes_train": int((mesh_split == TRAIN).sum()),
+            "meshes_holdout": int((mesh_split != TRAIN).sum()),
+            "labels_flipped": int(pairs.flipped.sum()),
+        },
+        "seed": seed,
+        "holdout": holdout,
+        "label_noise": label_noise,
+        "pairs_from": "ends" if pair_gap is None else f"range, quantile gap >= {pair_gap}",
+        "chart_size": int(chart_size or template.chart_size),
+        "structure": template.structure.to_json(),
+        "sampling": samples.info,
+        "provenance": _provenance(name),
+    }
 
 
 def _split_own_pairs(

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -222,6 +223,82 @@ def segmentation_scores(predicted: np.ndarray, target: np.ndarray, num_classes: 
     return {"pixel_accuracy": float((p == t).mean()), "mean_iou": float(np.mean(ious))}
 
 
+ChartSampler = Callable[[np.ndarray], Tensor]
+"""Mesh indices (B,) -> their charts (B, K, 3, n, n) metres, on the training device."""
+
+
+@torch.no_grad()
+def _chart_statistics(charts_of: ChartSampler, train_ids: np.ndarray) -> tuple[Tensor, Tensor]:
+    """Per chart and channel mean (K, 3) and per chart std (K,) of the training charts, float64,
+    in two passes of 256 meshes (the std about the finished mean)."""
+    mean, sq, count = 0.0, 0.0, 0
+    for s in range(0, len(train_ids), 256):
+        c = charts_of(train_ids[s : s + 256]).double()
+        mean = mean + c.mean(dim=(-1, -2)).sum(0)  # (K, 3)
+        count += len(c)
+    mean = mean / count
+    for s in range(0, len(train_ids), 256):
+        c = charts_of(train_ids[s : s + 256]).double() - mean[:, :, None, None]
+        sq = sq + (c**2).mean(dim=(-1, -2, -3)).sum(0)  # (K,)
+    return mean, torch.sqrt(sq / count).clamp_min(1e-8)
+
+
+def _fit_segmentation(
+    net: ChartFeatureNet,
+    charts_of: ChartSampler,
+    labels: Tensor,
+    train_ids: np.ndarray,
+    rng: np.random.Generator,
+    train: FCNTrainConfig,
+    log: bool,
+) -> float:
+    """Train the FCN on per-pixel cross-entropy against the labels (K, n, n), drawing
+    ``meshes_per_step`` training meshes per step from ``rng``. Returns the last step's loss."""
+    import sys
+
+    optimiser = torch.optim.Adam(net.fcn.parameters(), lr=train.lr)
+    loss_value = float("nan")
+    for step in range(train.steps):
+        net.train()
+        ids = rng.choice(train_ids, train.meshes_per_step)
+        with torch.no_grad():
+            x = net.normalize(charts_of(ids))  # (b K, 3, n, n)
+        target = labels.repeat(len(ids), 1, 1)  # (b K, n, n)
+        loss = nn.functional.cross_entropy(net.fcn(x), target)
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        optimiser.step()
+        loss_value = loss.item()
+        if log and (step % 50 == 0 or step == train.steps - 1):
+            print(
+                f"train-fcn: step {step + 1}/{train.steps} loss {loss_value:.4f}", file=sys.stderr
+            )
+    return loss_value
+
+
+def _scale_and_score(
+    net: ChartFeatureNet,
+    charts_of: ChartSampler,
+    labels_np: np.ndarray,
+    train_ids: np.ndarray,
+    eval_ids: np.ndarray,
+    rng: np.random.Generator,
+    num_classes: int,
+) -> dict:
+    """Set ``feature_scale`` from up to 64 random training meshes, then score the segmentation
+    of the eval meshes against the labels (K, n, n) (``segmentation_scores``)."""
+    # Features in units of the real features' RMS (see ChartFeatureNet).
+    sample = train_ids[rng.permutation(len(train_ids))[:64]]
+    f = torch.cat([net.features(charts_of(sample[s : s + 16])) for s in range(0, len(sample), 16)])
+    net.feature_scale.fill_(float(torch.sqrt((f**2).mean()).clamp_min(1e-12)))
+    predicted = torch.cat(
+        [net.predict(charts_of(eval_ids[s : s + 16])) for s in range(0, len(eval_ids), 16)]
+    )
+    return segmentation_scores(
+        predicted.cpu().numpy(), np.broadcast_to(labels_np, predicted.shape), num_classes
+    )
+
+
 def train_fcn(
     data_dir: str | os.PathLike,
     out_path: str | os.PathLike | None,
@@ -245,8 +322,6 @@ def train_fcn(
     Returns:
         The trained feature net and a summary (held-out pixel accuracy, mean IoU, seconds).
     """
-    import sys
-
     from rank3dgan.charts.multichart import template_operators
     from rank3dgan.data import load_dataset
     from rank3dgan.geometry.torch_ops import sample_charts, to_torch_sparse
@@ -276,48 +351,15 @@ def train_fcn(
     def charts_of(ids: np.ndarray) -> Tensor:
         return sample_charts(w, verts[torch.from_numpy(ids)].to(device), n)  # (B, K, 3, n, n)
 
-    with torch.no_grad():
-        mean, sq, count = 0.0, 0.0, 0
-        for s in range(0, len(train_ids), 256):
-            c = charts_of(train_ids[s : s + 256]).double()
-            mean = mean + c.mean(dim=(-1, -2)).sum(0)  # (K, 3)
-            count += len(c)
-        mean = mean / count
-        for s in range(0, len(train_ids), 256):
-            c = charts_of(train_ids[s : s + 256]).double() - mean[:, :, None, None]
-            sq = sq + (c**2).mean(dim=(-1, -2, -3)).sum(0)  # (K,)
-        std = torch.sqrt(sq / count).clamp_min(1e-8)
+    mean, std = _chart_statistics(charts_of, train_ids)
     torch.manual_seed(train.seed)
     rng = np.random.default_rng(train.seed)
     kind = ds.structure.kind
     fcn = ChartFCN(len(ds.part_names), ds.structure.n_charts, kind, config)
     net = ChartFeatureNet(fcn, mean.float(), std.float()).to(device)
-    optimiser = torch.optim.Adam(net.fcn.parameters(), lr=train.lr)
-    loss_value = float("nan")
-    for step in range(train.steps):
-        net.train()
-        ids = rng.choice(train_ids, train.meshes_per_step)
-        with torch.no_grad():
-            x = net.normalize(charts_of(ids))  # (b K, 3, n, n)
-        target = labels.repeat(len(ids), 1, 1)  # (b K, n, n)
-        loss = nn.functional.cross_entropy(net.fcn(x), target)
-        optimiser.zero_grad(set_to_none=True)
-        loss.backward()
-        optimiser.step()
-        loss_value = loss.item()
-        if log and (step % 50 == 0 or step == train.steps - 1):
-            print(
-                f"train-fcn: step {step + 1}/{train.steps} loss {loss_value:.4f}", file=sys.stderr
-            )
-    # Features in units of the real features' RMS (see ChartFeatureNet).
-    sample = train_ids[rng.permutation(len(train_ids))[:64]]
-    f = torch.cat([net.features(charts_of(sample[s : s + 16])) for s in range(0, len(sample), 16)])
-    net.feature_scale.fill_(float(torch.sqrt((f**2).mean()).clamp_min(1e-12)))
-    predicted = torch.cat(
-        [net.predict(charts_of(eval_ids[s : s + 16])) for s in range(0, len(eval_ids), 16)]
-    )
-    scores = segmentation_scores(
-        predicted.cpu().numpy(), np.broadcast_to(labels_np, predicted.shape), len(ds.part_names)
+    loss_value = _fit_segmentation(net, charts_of, labels, train_ids, rng, train, log)
+    scores = _scale_and_score(
+        net, charts_of, labels_np, train_ids, eval_ids, rng, len(ds.part_names)
     )
     summary = {
         "data": str(ds.path),

@@ -90,21 +90,16 @@ _anny_ready = False
 
 @pytest.hookimpl(tryfirst=True)
 def pytest_runtest_setup(item):
-    """Build the anny cache once, under a file lock, before any test that may use it: anny
-    writes its cache files in place (not atomically) and ``ensure_cache`` prunes what another
-    process may still be reading, so concurrent builds corrupt it. The lock lies beside the
-    cache, so separate pytest runs sharing one cache wait for each other too."""
+    """Build the anny cache once before any test that may use it. ``ensure_cache`` builds it
+    under its own lock beside the cache (concurrent builds would corrupt it), so the workers,
+    and separate pytest runs sharing one cache, wait for each other. No second lock here: a
+    lock taken on the same file before calling it would deadlock this process."""
     global _anny_ready
     if _anny_ready or _relative(item) in ANNY_FREE:
         return
-    from filelock import FileLock
-
     from rank3dgan.data import anny_model
 
-    root = anny_model.cache_dir()
-    root.parent.mkdir(parents=True, exist_ok=True)
-    with FileLock(root.parent / f"{root.name}.lock"):
-        anny_model.ensure_cache()
+    anny_model.ensure_cache()
     _anny_ready = True
 
 

@@ -8,6 +8,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from rank3dgan.data import load_dataset
 
 
@@ -49,3 +51,41 @@ def test_two_processes_on_an_empty_cache_both_succeed(tmp_path):
     assert ready["files"] and all((cache / f).exists() for f in ready["files"])
     assert not list(cache.glob("rank3dgan-ready.json.tmp-*"))
     assert not [p for p in cache.glob("v*/*.safetensors") if p.name.startswith("load_data_")]
+
+
+def test_the_cache_lock_is_reentrant_within_a_process(tmp_path):
+    """A process that holds the lock (``ensure_cache`` building) and asks for it again, say
+    from a caller that locked first, goes on instead of waiting for itself (a fresh CI clone
+    once hung there)."""
+    code = (
+        "from pathlib import Path\n"
+        "from rank3dgan.data import anny_model\n"
+        f"root = Path({str(tmp_path)!r}) / 'anny'\n"
+        "with anny_model._cache_lock(root):\n"
+        "    with anny_model._cache_lock(root):\n"
+        "        pass\n"
+        "    assert anny_model._held == 1\n"
+        "assert anny_model._held == 0\n"
+        "print('ok')\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True
+    )
+    assert out.stdout.strip() == "ok"
+
+
+def test_a_lock_held_by_another_process_is_waited_for_then_reported(tmp_path, monkeypatch):
+    import fcntl
+
+    from rank3dgan.data import anny_model
+
+    root = tmp_path / "anny"
+    monkeypatch.setattr(anny_model, "LOCK_WAIT_S", 0.5)
+    with open(tmp_path / "anny.lock", "w") as other:  # another open file: another holder
+        fcntl.flock(other, fcntl.LOCK_EX)
+        with pytest.raises(RuntimeError, match=r"waited .*anny\.lock"):
+            with anny_model._cache_lock(root):
+                pass
+        fcntl.flock(other, fcntl.LOCK_UN)
+    with anny_model._cache_lock(root):  # free again
+        assert anny_model._held == 1

@@ -21,6 +21,8 @@ import functools
 import json
 import os
 import sys
+import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -138,23 +140,62 @@ def prune_cache() -> list[Path]:
     return removed
 
 
+_PROCESS_LOCK = threading.RLock()
+_held = 0  # how deep this process is inside `_cache_lock`
+
+
 @contextlib.contextmanager
 def _cache_lock(root: Path):
     """An exclusive lock on the cache for this process (``fcntl.flock`` on ``anny.lock``
     beside it), so that processes started together build it once: the others wait, then find
-    it ready. Where ``fcntl`` is missing (not POSIX) there is no lock."""
-    try:
-        import fcntl
-    except ImportError:  # pragma: no cover - Windows
-        yield
-        return
-    root.parent.mkdir(parents=True, exist_ok=True)
-    with open(root.parent / f"{root.name}.lock", "w") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
+    it ready. Re-entrant within a process: a second flock on a new descriptor of the same file
+    would wait for this process itself. Where ``fcntl`` is missing (not POSIX) there is only
+    the in-process lock."""
+    global _held
+    with _PROCESS_LOCK:
+        if _held:
+            _held += 1
+            try:
+                yield
+            finally:
+                _held -= 1
+            return
         try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+            import fcntl
+        except ImportError:  # pragma: no cover - Windows
+            fcntl = None
+        root.parent.mkdir(parents=True, exist_ok=True)
+        with open(root.parent / f"{root.name}.lock", "w") as handle:
+            if fcntl is not None:
+                _wait_for_flock(fcntl, handle)
+            _held = 1
+            try:
+                yield
+            finally:
+                _held = 0
+                if fcntl is not None:
+                    fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+LOCK_WAIT_S = 600.0
+"""How long a process waits for another's cache build (which takes well under a minute)
+before it gives up with an error rather than hanging."""
+
+
+def _wait_for_flock(fcntl, handle) -> None:
+    deadline = time.monotonic() + LOCK_WAIT_S
+    while True:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return
+        except BlockingIOError:
+            if time.monotonic() > deadline:
+                raise RuntimeError(
+                    f"waited {LOCK_WAIT_S:.0f} s for the anny cache lock {handle.name}: another "
+                    "process is building the cache or is stuck; stop it (the lock is released "
+                    "when it exits) and run again"
+                ) from None
+            time.sleep(0.2)
 
 
 def _is_ready(root: Path) -> bool:

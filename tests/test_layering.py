@@ -15,7 +15,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 PACKAGE = SRC / "rank3dgan"
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("rank3dgan", "atomic"),  # ground floor: the version, atomic writes ...
+    ("rank3dgan", "atomic", "cache"),  # ground floor: the version, atomic writes, the cache ...
     ("render",),  # ... and the headless renderer (it writes PNGs through atomic)
     ("geometry",),
     ("charts",),
@@ -23,7 +23,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("labels",),  # comparisons from people: reads datasets, renders meshes
     ("models",),
     ("trained",),
-    ("baselines",),  # issue 12; absent until that package lands
+    ("baselines",),  # the comparison systems
     ("training", "evaluation", "apps"),  # siblings: none imports another
     ("viewer",),
     ("cli", "demo"),

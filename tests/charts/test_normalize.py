@@ -44,3 +44,30 @@ def test_normalizers_invert_and_standardise():
     state = residual.state()
     back = ChartNormalizer.from_state({**state, "global_scale": False})
     torch.testing.assert_close(back.normalize(charts), x, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("mode", ["dataset", "residual"])
+def test_fitting_on_meshes_gives_the_statistics_of_their_charts(
+    mode, sphere_mesh, sphere_structure
+):
+    """fit_meshes (no charts made, one pass) against fit on the charts W @ verts themselves,
+    on meshes of a real flattening, with a subset of rows and chunks that do not divide it."""
+    from rank3dgan.charts.multichart import build_chart_operators
+    from rank3dgan.geometry.torch_ops import sample_charts, to_torch_sparse
+
+    verts, faces = sphere_mesh
+    n = 8
+    w = to_torch_sparse(build_chart_operators(verts, faces, sphere_structure, n).sampling, "cpu")
+    g = torch.Generator().manual_seed(1)
+    base = torch.from_numpy(verts).float()
+    meshes = base * (1 + 0.3 * torch.rand(23, 1, 3, generator=g)) + 0.05 * torch.randn(
+        23, *base.shape, generator=g
+    )
+    rows = torch.tensor([0, 2, 3, 5, 7, 11, 13, 17, 19, 22])
+    slow = ChartNormalizer.fit(sample_charts(w, meshes[rows], n), mode, target_std=0.5)
+    fast = ChartNormalizer.fit_meshes(w, meshes, rows, n, mode, chunk=3, target_std=0.5)
+    assert fast.mode == slow.mode and fast.mean.shape == slow.mean.shape
+    torch.testing.assert_close(fast.mean, slow.mean, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(fast.std, slow.std, rtol=1e-5, atol=0)
+    with pytest.raises(ValueError, match="no charts"):
+        ChartNormalizer.fit_meshes(w, meshes, rows[:0], n, mode)

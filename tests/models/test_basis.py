@@ -35,6 +35,33 @@ def test_basis_is_exact_on_meshes_in_its_span():
     torch.testing.assert_close(again.meshes(c), back)
 
 
+@pytest.mark.parametrize("n, v", [(40, 30), (120, 20)])  # fewer meshes than coordinates, more
+def test_basis_is_the_svd_pca(n, v):
+    """Against the obvious PCA, an SVD of the centred meshes: the same variances, the same
+    directions up to sign, the same explained share; a smaller size asked later is its prefix."""
+    g = torch.Generator().manual_seed(3)
+    verts = low_rank_meshes(n, v, 12) + 0.01 * torch.randn(n, v, 3, generator=g)
+    basis = LinearBasis.fit(verts, 10)
+    x = verts.reshape(n, -1).double()
+    _, s, vh = torch.linalg.svd(x - x.mean(0), full_matrices=False)
+    var = s**2 / (n - 1)
+    torch.testing.assert_close(basis.std.double() ** 2, var[:10], rtol=1e-5, atol=0)
+    overlap = basis.components.reshape(10, -1).double() @ vh[:10].T
+    torch.testing.assert_close(overlap.abs(), torch.eye(10, dtype=torch.float64), atol=1e-5, rtol=0)
+    assert basis.explained == pytest.approx(float(var[:10].sum() / var.sum()), rel=1e-6)
+    small = LinearBasis.fit(verts.double(), 4)  # remembered: the first 4 of the same PCA
+    torch.testing.assert_close(small.components, basis.components[:4])
+    torch.testing.assert_close(small.std, basis.std[:4])
+
+
+def test_directions_beyond_the_data_rank_stay_orthonormal():
+    basis = LinearBasis.fit(low_rank_meshes(30, 10, 3, seed=5), 6)  # rank 3, 6 asked
+    comps = basis.components.reshape(6, -1)
+    assert torch.isfinite(comps).all()
+    torch.testing.assert_close(comps @ comps.T, torch.eye(6), atol=1e-5, rtol=0)
+    assert basis.explained == pytest.approx(1.0, abs=1e-6)
+
+
 def test_basis_size_is_checked():
     with pytest.raises(ValueError, match="basis size"):
         LinearBasis.fit(low_rank_meshes(4, 3, 2), 4)
@@ -67,8 +94,10 @@ def test_basis_generator_charts_are_the_normalised_charts_of_its_mesh(
     assert out.charts.shape == (3, k, 3, n, n) and out.verts.shape == (3, *base.shape)
     expected = norm.normalize(sample_charts(w, out.verts, n))
     torch.testing.assert_close(out.charts, expected, atol=1e-4, rtol=1e-4)
-    # The coefficients it reports are the mesh's own.
+    # The coefficients it reports are the mesh's own; its meshes alone are forward's.
     torch.testing.assert_close(basis.meshes(out.coefficients), out.verts, atol=1e-5, rtol=0)
+    zr = torch.randn(5, 4, generator=g), torch.rand(5, 1, generator=g)
+    assert torch.equal(G.meshes(*zr), G(*zr).verts)
     assert torch.equal(G.coefficients(torch.randn(3, 4, generator=torch.Generator().manual_seed(1)),
                                       torch.zeros(3, 1)),
                        G(torch.randn(3, 4, generator=torch.Generator().manual_seed(1)),

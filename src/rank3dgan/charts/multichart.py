@@ -10,8 +10,6 @@ a template).
 
 from __future__ import annotations
 
-import hashlib
-import json
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -19,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from rank3dgan.charts import operator_cache
 from rank3dgan.charts.structure import ChartStructure, StructureError
 from rank3dgan.geometry.flatten import Flattening, MeshFlattener
 from rank3dgan.geometry.mesh import boundary_loops, validate_landmarks, validate_mesh
@@ -30,6 +29,7 @@ from rank3dgan.geometry.operators import (
     lift_matrix,
     sampling_matrix,
 )
+from rank3dgan.geometry.sparse_solve import cholmod_available
 
 DENSITY_THRESHOLD = 1e-12
 
@@ -206,23 +206,28 @@ TEMPLATE_CACHE_SIZE = 4
 def template_operators(
     verts: np.ndarray, faces: np.ndarray, structure: ChartStructure, size: int
 ) -> ChartOperators:
-    """:func:`build_chart_operators` of a template, remembered per process.
+    """:func:`build_chart_operators` of a template, remembered per process and kept on disk.
 
-    The key is the template's content (vertices, faces, structure, size), so a call with the
+    The key is the template's content (vertices, faces, structure, size), the sparse backend
+    and the code that builds operators (:func:`operator_cache.cache_key`), so a call with the
     same template returns the same (read-only by convention) operators without flattening
-    again. Args as :func:`build_chart_operators` (default solver and blending).
+    again: from this process's memory, else from the project cache's ``operators/`` folder,
+    else built and kept there. Args as :func:`build_chart_operators` (default solver and
+    blending).
     """
     verts = np.ascontiguousarray(verts, dtype=np.float64)
     faces = np.ascontiguousarray(faces, dtype=np.int64)
-    digest = hashlib.sha256(verts.tobytes())
-    digest.update(faces.tobytes())
-    digest.update(json.dumps(structure.to_json(), sort_keys=True).encode())
-    digest.update(str(int(size)).encode())
-    key = digest.hexdigest()
+    backend = "cholmod" if cholmod_available() else "scipy"
+    key = operator_cache.cache_key(verts, faces, structure, size, backend)
     if key in _TEMPLATE_OPERATORS:
         _TEMPLATE_OPERATORS.move_to_end(key)
         return _TEMPLATE_OPERATORS[key]
-    ops = build_chart_operators(verts, faces, structure, size)
+    path = operator_cache.cache_path(key)
+    fields = operator_cache.read(path)
+    ops = ChartOperators(structure=structure, **fields) if fields else None
+    if ops is None:
+        ops = build_chart_operators(verts, faces, structure, size, backend)
+        operator_cache.write(path, ops)
     _TEMPLATE_OPERATORS[key] = ops
     while len(_TEMPLATE_OPERATORS) > TEMPLATE_CACHE_SIZE:
         _TEMPLATE_OPERATORS.popitem(last=False)

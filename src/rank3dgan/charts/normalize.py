@@ -49,7 +49,7 @@ class ChartNormalizer:
 
         Args:
             charts: raw charts (N, K, 3, n, n), or any object whose slices ``charts[a:b]``
-                give such tensors (e.g. :meth:`ChartData.raw_train`).
+                give such tensors (training uses :meth:`fit_meshes`, which makes no charts).
             mode: "dataset" or "residual".
             chunk: meshes per pass (float64 accumulation).
             target_std: std of the normalised charts over the training set: ``std`` is the
@@ -74,6 +74,57 @@ class ChartNormalizer:
             sq = part if sq is None else sq + part
         std = torch.sqrt(sq / n_total).clamp_min(STAT_EPS) / target_std
         return cls(mode, mean.float(), std.float())
+
+    @classmethod
+    def fit_meshes(
+        cls,
+        sampling: Tensor,
+        verts: Tensor,
+        rows: Tensor,
+        size: int,
+        mode: str,
+        chunk: int = 256,
+        target_std: float = 1.0,
+    ) -> ChartNormalizer:
+        """:meth:`fit` of the charts ``W @ verts`` of meshes in correspondence, in one pass and
+        without the chart-shaped copies: W is linear, so the mean chart is W applied to the
+        mean mesh, and each chart's squared deviations are summed in the sampling's own
+        (K n², B, 3) layout. The same statistics as :meth:`fit` (to float32 rounding), about
+        5x faster.
+
+        Args:
+            sampling: W, sparse (K n², V), on the device the statistics are computed on.
+            verts: meshes, shape (M, V, 3) float32 (any device).
+            rows: (N,) indices of the meshes to fit on (the training meshes).
+            size: chart size n.
+            mode: "dataset" or "residual".
+            chunk: meshes per sparse product.
+            target_std: as :meth:`fit`.
+        """
+        if mode not in MODES:
+            raise ValueError(f"chart normalisation must be one of {MODES}, got {mode!r}")
+        n_total = len(rows)
+        if n_total == 0:
+            raise ValueError("no charts to fit the normalisation statistics on")
+        device = sampling.device
+        k, v = sampling.shape[0] // (size * size), sampling.shape[1]
+        total = torch.zeros(v, 3, dtype=torch.float64)
+        for a in range(0, n_total, chunk):
+            total += verts[rows[a : a + chunk]].double().sum(0).cpu()
+        mean_chart = torch.sparse.mm(sampling, (total / n_total).float().to(device))  # (K n², 3)
+        mean_chart = mean_chart.reshape(k, size * size, 1, 3)
+        planes = mean_chart if mode == "residual" else mean_chart.mean(1, keepdim=True)
+        sq = torch.zeros(k, dtype=torch.float64, device=device)
+        for a in range(0, n_total, chunk):
+            x = verts[rows[a : a + chunk]].to(device)  # (b, V, 3)
+            b = len(x)
+            out = torch.sparse.mm(sampling, x.permute(1, 0, 2).reshape(v, b * 3))
+            d = out.reshape(k, size * size, b, 3) - planes
+            sq += (d * d).sum(dim=(1, 2, 3)).double()
+        std = torch.sqrt(sq.cpu() / (n_total * 3 * size * size)).clamp_min(STAT_EPS) / target_std
+        mean = mean_chart.reshape(k, size, size, 3).permute(0, 3, 1, 2)  # (K, 3, n, n)
+        mean = mean if mode == "residual" else planes.reshape(k, 3)
+        return cls(mode, mean.contiguous().float().cpu(), std.float())
 
     def to(self, device: torch.device | str) -> ChartNormalizer:
         return ChartNormalizer(self.mode, self.mean.to(device), self.std.to(device))

@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from rank3dgan.cache import cache_root
+
 # Topologies this project uses: the full mesh (bodies, faces, arms; with the 52 face units) and
 # the 1,229-vertex lite topology. Building both at once lets the intermediate files be pruned.
 FULL = "anny"
@@ -41,12 +43,9 @@ _READY = "rank3dgan-ready.json"
 
 
 def cache_dir() -> Path:
-    """The anny cache: ``$RANK3DGAN_CACHE/anny`` or ``<repo>/.cache/anny``."""
-    root = os.environ.get("RANK3DGAN_CACHE")
-    if root:
-        return Path(root) / "anny"
-    repo = Path(__file__).resolve().parents[3]
-    return repo / ".cache" / "anny"
+    """The anny cache: ``anny/`` in the project cache (``$RANK3DGAN_CACHE/anny`` or
+    ``<repo>/.cache/anny``)."""
+    return cache_root() / "anny"
 
 
 def read_blend_shape(filename, vertices_count: int, world_transformation, dtype):

@@ -10,6 +10,8 @@ the critic, the chart FCN and mean-FID see, so nothing downstream changes.
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import torch
@@ -59,14 +61,12 @@ class LinearBasis:
                 f"vertices, got {size}"
             )
         x = verts.reshape(n, -1).double()  # (N, 3V)
-        mean = x.mean(0)
-        _, s, vh = torch.linalg.svd(x - mean, full_matrices=False)  # s (min,), vh (min, 3V)
-        var = s**2 / max(n - 1, 1)
+        mean, var, directions, total = _principal_directions(x, size)
         return cls(
             mean=mean.reshape(v, 3).float(),
-            components=vh[:size].reshape(size, v, 3).float(),
-            std=var[:size].sqrt().clamp_min(1e-12).float(),
-            explained=float(var[:size].sum() / var.sum().clamp_min(1e-300)),
+            components=directions.reshape(size, v, 3).float(),
+            std=var.sqrt().clamp_min(1e-12).float(),
+            explained=float(var.sum() / max(total, 1e-300)),
         )
 
     @property
@@ -100,6 +100,65 @@ class LinearBasis:
             state["std"].float(),
             float(state["explained"]),
         )
+
+
+_PCA_MEMO: OrderedDict[str, tuple[int, Tensor, Tensor, Tensor, float]] = OrderedDict()
+"""The last PCAs of this process by content (a run's basis and its scorer read the same
+training meshes), each kept at the largest size asked for: principal directions nest."""
+
+
+def _principal_directions(x: Tensor, size: int) -> tuple[Tensor, Tensor, Tensor, float]:
+    """The ``size`` leading principal directions of the rows of ``x``, remembered.
+
+    The leading eigenvectors of the smaller of the Gram matrix x xᵀ and the scatter matrix
+    xᵀ x (several times faster than an SVD of x: 2,700 lite bodies, 64 directions), exact to
+    float64 rounding for directions whose variance is not at round-off level, then
+    re-orthonormalised so the directions are orthonormal to rounding.
+
+    Args:
+        x: (N, D) float64.
+        size: K ≤ min(N - 1, D).
+
+    Returns:
+        mean (D,), variances (K,) (with the N - 1 denominator), directions (K, D) and the
+        total variance.
+    """
+    digest = hashlib.sha256(x.contiguous().numpy().tobytes()).hexdigest()
+    hit = _PCA_MEMO.get(digest)
+    if hit is not None and hit[0] >= size:
+        _PCA_MEMO.move_to_end(digest)
+        _, mean, var, directions, total = hit
+        return mean, var[:size], directions[:size], total
+    n, d = x.shape
+    mean = x.mean(0)
+    xc = x - mean
+    eig, vec = _leading_eigenpairs(xc @ xc.T if n <= d else xc.T @ xc, size)
+    if n <= d:
+        floor = 1e-12 * float(eig[0].sqrt()) + 1e-300  # directions of no variance: any unit vector
+        directions = (vec.T @ xc) / eig.sqrt().clamp_min(floor)[:, None]
+    else:
+        directions = vec.T
+    q, r = torch.linalg.qr(directions.T)  # (D, K): orthonormal to rounding, signs kept
+    directions = (q * torch.sign(torch.diagonal(r)).masked_fill(torch.diagonal(r) == 0, 1)).T
+    var = eig / max(n - 1, 1)
+    total = float((xc * xc).sum() / max(n - 1, 1))
+    _PCA_MEMO[digest] = (size, mean, var, directions, total)
+    while len(_PCA_MEMO) > 2:
+        _PCA_MEMO.popitem(last=False)
+    return mean, var, directions, total
+
+
+def _leading_eigenpairs(matrix: Tensor, size: int) -> tuple[Tensor, Tensor]:
+    """The ``size`` largest eigenvalues (descending, clamped at 0) of a symmetric (M, M) float64
+    matrix and their eigenvectors (M, size): LAPACK's MRRR driver asked for those only."""
+    import scipy.linalg
+
+    m = len(matrix)
+    eig, vec = scipy.linalg.eigh(
+        matrix.numpy(), subset_by_index=[m - size, m - 1], driver="evr", check_finite=False
+    )
+    eig = torch.from_numpy(eig[::-1].copy()).clamp_min(0)
+    return eig, torch.from_numpy(vec[:, ::-1].copy())
 
 
 class BasisGenerator(nn.Module):
@@ -210,8 +269,15 @@ class BasisGenerator(nn.Module):
         """
         c = self.coefficients(z, r)  # (B, K) whitened coefficients
         charts = (c @ self.chart_basis).reshape(-1, *self.chart_mean.shape) + self.chart_mean
-        verts = self.mesh_mean + torch.einsum("bk,kvc->bvc", c, self.mesh_basis)
-        return GeneratorOutput(charts, verts, c)
+        return GeneratorOutput(charts, self._meshes(c), c)
+
+    def meshes(self, z: Tensor, r: Tensor | None = None) -> Tensor:
+        """The meshes of :meth:`forward` (B, V, 3) without its charts: what calibration and
+        sweeps read, at a fraction of the cost (no (B, K) x (K, K_c 3 n^2) product)."""
+        return self._meshes(self.coefficients(z, r))
+
+    def _meshes(self, c: Tensor) -> Tensor:
+        return self.mesh_mean + torch.einsum("bk,kvc->bvc", c, self.mesh_basis)
 
 
 def sampling_components(sampling: Tensor, basis: LinearBasis, size: int) -> Tensor:

@@ -76,10 +76,6 @@ class ChartData:
         verts = self.verts[index.cpu()].to(self.device, non_blocking=True)  # (B, V, 3)
         return sample_charts(self.sampling, verts, self.chart_size)
 
-    def raw_train(self) -> _RawTrain:
-        """Sliceable view of the training meshes' raw charts (for normaliser fitting)."""
-        return _RawTrain(self)
-
     def sample_meshes(self, count: int, generator: torch.Generator) -> Tensor:
         """``count`` training mesh indices, uniformly with replacement."""
         pick = torch.randint(len(self.train_meshes), (count,), generator=generator)
@@ -98,15 +94,3 @@ class ChartData:
         i, j = torch.where(swap, j, i), torch.where(swap, i, j)
         labels = torch.where(swap[:, None] & (labels >= 0), 1 - labels, labels)
         return i, j, labels
-
-
-class _RawTrain:
-    def __init__(self, data: ChartData) -> None:
-        self.data = data
-
-    def __len__(self) -> int:
-        return len(self.data.train_meshes)
-
-    def __getitem__(self, item: slice) -> Tensor:
-        with torch.no_grad():
-            return self.data.raw(self.data.train_meshes[item])

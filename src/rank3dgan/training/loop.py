@@ -40,7 +40,7 @@ from rank3dgan.training.slider import fit_slider
 from rank3dgan.training.steps import (
     chart_critic_step,
     coefficient_critic_step,
-    generated_meshes,
+    generator_meshes,
     generator_step,
     update_ema,
 )
@@ -193,7 +193,7 @@ def calibrate(run: Run, log: RunLog) -> None:
     t0 = time.perf_counter()
     run.calibration, run.calibration_record, run.scorer = fit_slider(
         run.config, run.dataset, run.attributes, run.latent_dim,
-        lambda z, r: generated_meshes(G_ema(z, r), norm, data.lift), run.device,
+        lambda z, r: generator_meshes(G_ema, z, r, norm, data.lift), run.device,
     )  # fmt: skip
     values = {"calibration/seconds": time.perf_counter() - t0}
     for q, a in enumerate(run.attributes):
@@ -289,7 +289,7 @@ def evaluate_run(run: Run, render: bool) -> dict[str, float]:
     r = torch.zeros(len(z), num_attr, device=dev)
     if num_attr:
         r[:, 0] = r_sweep.to(dev).repeat(config.sample_count)
-    meshes = generated_meshes(run.generator_ema(z, r), norm, data.lift).reshape(
+    meshes = generator_meshes(run.generator_ema, z, r, norm, data.lift).reshape(
         config.sample_count, config.sweep_points, -1, 3
     )  # fmt: skip  (Z, S, V, 3)
     if num_attr:

@@ -338,7 +338,10 @@ def _normalizer(config: TrainConfig, data: ChartData, state: dict | None) -> Cha
     if state is not None:
         return ChartNormalizer.from_state(state["normalizer"])
     target = config.residual_std if config.normalization == "residual" else 1.0
-    return ChartNormalizer.fit(data.raw_train(), config.normalization, target_std=target)
+    return ChartNormalizer.fit_meshes(
+        data.sampling, data.verts, data.train_meshes, data.chart_size, config.normalization,
+        target_std=target,
+    )  # fmt: skip
 
 
 def _basis(

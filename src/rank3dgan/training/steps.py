@@ -312,6 +312,16 @@ def _apply(loss: Tensor, opt: torch.optim.Optimizer, net, process) -> None:
     opt.step()
 
 
+def generator_meshes(
+    generator, z: Tensor, r: Tensor, norm: ChartNormalizer, lift: Tensor
+) -> Tensor:
+    """Meshes (B, V, 3) of G(z, r): straight from a basis G's coefficients (no charts made),
+    else through :func:`generated_meshes`."""
+    if hasattr(generator, "meshes"):
+        return generator.meshes(z, r)
+    return generated_meshes(generator(z, r), norm, lift)
+
+
 def generated_meshes(out, norm: ChartNormalizer, lift: torch.Tensor) -> torch.Tensor:
     """Meshes (B, V, 3) of a GeneratorOutput: its own vertices when G makes them (basis
     output), else its charts denormalised and lifted by the cone-smoothed L."""

@@ -1,9 +1,10 @@
 """``make demo``: the main job on the built-in data (the anny body model from PyPI).
 
 With the shipped models (``models/body-weight-cpu.pt``, ``face-happy-cpu.pt``,
-``body-weight-gender-cpu.pt``, ``arms-raised-cpu.pt``, ``face-age-gender-cpu.pt``) the demo
-generates the weight, happy and raised-arms sweeps, the body's weight x gender plane and the
-face's age x gender plane: OBJ meshes, ``grid.png`` and
+``body-weight-gender-cpu.pt``, ``arms-raised-cpu.pt``, ``face-age-gender-cpu.pt``,
+``face-expressions-cpu.pt``) the demo generates the weight, happy and raised-arms sweeps, the
+body's weight x gender plane, the face's age x gender plane and a sweep of each of the six
+face expressions (``face-expressions/sweeps.png``): OBJ meshes, ``grid.png`` and
 ``latents.json`` under ``out/demo/``. Until they are trained, it runs the geometry core on
 the built-in anny bodies instead: each template's multi-chart tensor, a picture of the charts
 and the mesh -> charts -> mesh round-trip report (errors in mm).
@@ -26,14 +27,17 @@ OUT = Path("out/demo")
 PRESET = "body-weight-cpu"
 """What ``make demo-train`` trains: the preset of the shipped body model."""
 MODELS = Path(__file__).resolve().parents[2] / "models"
+EACH = ("*",)
 SHIPPED = (
     ("body-weight-cpu.pt", ("weight",), "body-weight"),
     ("face-happy-cpu.pt", ("happy",), "face-happy"),
     ("body-weight-gender-cpu.pt", ("weight", "gender"), "body-weight-gender"),
     ("arms-raised-cpu.pt", ("raised_arms",), "arms-raised"),
     ("face-age-gender-cpu.pt", ("age", "gender"), "face-age-gender"),
+    ("face-expressions-cpu.pt", EACH, "face-expressions"),
 )
-"""(checkpoint in models/, attributes swept (two: a plane), output folder under out/demo/)."""
+"""(checkpoint in models/, attributes swept (two: a plane; ``EACH``: a sweep of each of the
+model's sliders, the others at 0, and one picture of them all), output folder under out/demo/)."""
 
 
 def run_roundtrip_demo(out: Path = OUT) -> list[dict]:
@@ -82,9 +86,11 @@ def run_generation_demo(out: Path = OUT, models: Path = MODELS) -> list[Path]:
     written = []
     for file, attributes, name in SHIPPED:
         checkpoint = models / file
-        what = " x ".join(attributes)
         if not checkpoint.is_file():
-            print(f"demo: {checkpoint} is not trained yet; skipping the {what} sweep")
+            print(f"demo: {checkpoint} is not trained yet; skipping its sweeps")
+            continue
+        if attributes == EACH:
+            written.append(_each_slider(checkpoint, out / name))
             continue
         plane = len(attributes) == 2
         result = generate(
@@ -97,11 +103,47 @@ def run_generation_demo(out: Path = OUT, models: Path = MODELS) -> list[Path]:
             overwrite=True,
         )
         print(
-            f"demo: {what} {'plane' if plane else 'sweep'} of {checkpoint.name}:"
-            f" {len(result.files)} OBJ meshes, {result.grid} and {result.latents}"
+            f"demo: {' x '.join(attributes)} {'plane' if plane else 'sweep'} of"
+            f" {checkpoint.name}: {len(result.files)} OBJ meshes, {result.grid} and"
+            f" {result.latents}"
         )
         written.append(result.out)
     return written
+
+
+def _each_slider(checkpoint: Path, out: Path) -> Path:
+    """One sweep per slider of a model (7 values of r, one code z, the other sliders at 0)
+    under ``out/<attribute>/``, and ``out/sweeps.png``: their pictures one above the other,
+    labelled with the slider's name."""
+    from PIL import Image, ImageDraw
+
+    from rank3dgan.apps.generate import generate
+    from rank3dgan.atomic import atomic_path
+    from rank3dgan.trained.model import load_checkpoint
+
+    attributes = load_checkpoint(checkpoint).attribute_names
+    rows = []
+    for attribute in attributes:
+        result = generate(
+            checkpoint, out / attribute, attributes=(attribute,), steps=7, seed=0, overwrite=True
+        )
+        with Image.open(result.grid) as grid:
+            row = Image.new("RGB", (grid.width, grid.height + 18), "white")
+            row.paste(grid.convert("RGB"), (0, 18))
+        ImageDraw.Draw(row).text((4, 3), f"{attribute}: r = -1 ... +1", fill="black")
+        rows.append(row)
+    sheet = Image.new("RGB", (max(r.width for r in rows), sum(r.height for r in rows)), "white")
+    top = 0
+    for row in rows:
+        sheet.paste(row, (0, top))
+        top += row.height
+    with atomic_path(out / "sweeps.png") as tmp:
+        sheet.save(tmp)
+    print(
+        f"demo: {len(attributes)} sweeps of {checkpoint.name} ({', '.join(attributes)}):"
+        f" {out / 'sweeps.png'}"
+    )
+    return out
 
 
 def run_train_demo(

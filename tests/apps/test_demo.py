@@ -22,6 +22,27 @@ def test_generation_demo_uses_the_models_that_exist(tiny_checkpoint, tmp_path, c
     assert "face-happy-cpu.pt is not trained yet" in out and str(written[0]) in out
 
 
+def test_a_model_of_many_sliders_gets_a_sweep_of_each_and_one_picture(
+    tiny_checkpoint, tmp_path, capsys
+):
+    from PIL import Image
+
+    models = tmp_path / "models"
+    models.mkdir()
+    shutil.copy(tiny_checkpoint, models / "face-expressions-cpu.pt")  # ranks weight and height
+    (written,) = run_generation_demo(tmp_path / "demo", models)
+    assert written == tmp_path / "demo" / "face-expressions"
+    for attribute in ("weight", "height"):
+        assert len(list((written / attribute).glob(f"*-{attribute}*.obj"))) == 7
+        assert (written / attribute / "grid.png").is_file()
+    with (
+        Image.open(written / "sweeps.png") as sheet,
+        Image.open(written / "weight" / "grid.png") as one,
+    ):
+        assert sheet.width == one.width and sheet.height > 2 * one.height  # two rows and labels
+    assert "2 sweeps of face-expressions-cpu.pt (weight, height)" in capsys.readouterr().out
+
+
 def test_train_demo_prepares_trains_and_generates(tmp_path):
     tiny = dict(
         latent_dim=8, batch_size=4, pair_batch_size=2, encoder_steps=1, eval_every=100,

@@ -22,6 +22,33 @@ def bumpy_sphere(subdivisions: int = 3, stretch: float = 2.0, jitter: float = 0.
     return v, np.asarray(mesh.faces, dtype=np.int64)
 
 
+def uv_sphere(radius: float = 0.5, theta: int = 30, phi: int = 30):
+    """A latitude-longitude sphere as VTK's ``vtkSphereSource`` (pyvista's ``Sphere()``) makes
+    it at its defaults: two poles and ``phi - 2`` rings of ``theta`` points, fans at the poles
+    and two triangles a quad between rings (842 vertices, 1,680 faces), outward.
+
+    Returns:
+        ``(verts (V, 3), faces (F, 3))``.
+    """
+    rings = phi - 2
+    polar = np.arange(1, phi - 1) * np.pi / (phi - 1)  # (rings,)
+    azimuth = np.arange(theta) * 2 * np.pi / theta  # (theta,)
+    a, p = np.meshgrid(azimuth, polar, indexing="ij")  # (theta, rings)
+    ring = np.stack([np.sin(p) * np.cos(a), np.sin(p) * np.sin(a), np.cos(p)], -1).reshape(-1, 3)
+    verts = radius * np.concatenate([[[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]], ring])
+
+    def at(i, j):
+        return 2 + (i % theta) * rings + j
+
+    faces = []
+    for i in range(theta):
+        faces += [[0, at(i, 0), at(i + 1, 0)], [1, at(i + 1, rings - 1), at(i, rings - 1)]]
+        for j in range(rings - 1):
+            faces += [[at(i, j), at(i, j + 1), at(i + 1, j)]]
+            faces += [[at(i + 1, j), at(i, j + 1), at(i + 1, j + 1)]]
+    return verts, np.asarray(faces, dtype=np.int64)
+
+
 def extreme_landmarks(verts: np.ndarray) -> list[int]:
     """Six landmarks at the +-x, +-y, +-z extremes."""
     ids = []

@@ -13,7 +13,7 @@ from rank3dgan.geometry.operators import apply_lift, apply_sampling, sampling_ma
 from rank3dgan.geometry.raster import HAVE_NUMBA, rasterize, rasterize_numpy
 from rank3dgan.geometry.torch_ops import lift_charts, sample_charts, to_torch_sparse
 
-from testmeshes import bumpy_sphere
+from testmeshes import OCTA_TRIPLETS, bumpy_sphere, extreme_landmarks, uv_sphere
 
 
 @pytest.fixture(scope="module")
@@ -177,3 +177,20 @@ def test_torch_operators_on_cuda(sphere_mesh, sphere_structure):
     charts = torch.tensor(ops.sample(v)[None], dtype=torch.float32, device="cuda")
     out = lift_charts(lift, charts).cpu().numpy()[0]
     np.testing.assert_allclose(out, apply_lift(ops.lift, ops.sample(v)), atol=1e-4)
+
+
+def test_a_uv_sphere_round_trips_within_its_target():
+    """pyvista's default sphere (842 vertices, thin triangles at the poles) at 64^2 through its
+    six extremes (docs/targets.md: mean <= 2e-3 of the bounding-box diagonal, no flips)."""
+    import trimesh
+
+    from rank3dgan.charts.roundtrip import roundtrip
+    from rank3dgan.charts.structure import ChartStructure
+
+    v, f = uv_sphere()
+    mesh = trimesh.Trimesh(v, f, process=False)
+    assert (len(v), len(f)) == (842, 1680) and mesh.is_watertight and mesh.volume > 0
+    report = roundtrip(v, f, ChartStructure(extreme_landmarks(v), OCTA_TRIPLETS), 64)
+    diagonal = float(np.linalg.norm(v.max(0) - v.min(0)))
+    assert report["mean_mm"] / 1000 / diagonal <= 2e-3
+    assert report["flipped_triangles_all"] == 0 and report["coverage_ok"] and report["rigid"]

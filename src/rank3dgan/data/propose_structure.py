@@ -426,6 +426,7 @@ def propose_structure_file(
         mesh.verts, mesh.faces, n_landmarks, seed, size, max_landmarks, name=str(mesh_path)
     )
     s, r = proposal.structure, proposal.report
+    diagonal = float(np.linalg.norm(mesh.verts.max(axis=0) - mesh.verts.min(axis=0)))
     record = structure_record(
         s,
         mesh=str(mesh_path),
@@ -437,8 +438,11 @@ def propose_structure_file(
             "flipped_triangles": r["flipped_triangles"],
             "uncovered_vertices": r["uncovered_vertices"],
             "rigid": r["rigid"],
-            "roundtrip_mean_error": r["mean_mm"] / 1000.0,  # in the mesh's units
-            "roundtrip_max_error": r["max_mm"] / 1000.0,
+            # mesh -> charts -> mesh error as a fraction of the bounding-box diagonal, and
+            # in the mesh's own units (the round trip reports mm of a mesh read as metres)
+            "roundtrip_mean_over_diagonal": r["mean_mm"] / 1000.0 / diagonal,
+            "roundtrip_max_over_diagonal": r["max_mm"] / 1000.0 / diagonal,
+            "roundtrip_mean_in_mesh_units": r["mean_mm"] / 1000.0,
         },
     )
     save_png(landmark_picture(mesh.verts, mesh.faces, s), png)
@@ -447,7 +451,6 @@ def propose_structure_file(
     except BaseException:
         png.unlink(missing_ok=True)
         raise
-    diagonal = float(np.linalg.norm(mesh.verts.max(axis=0) - mesh.verts.min(axis=0)))
     return {
         "out": str(out),
         "png": str(png),

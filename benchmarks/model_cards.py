@@ -35,10 +35,11 @@ from common import make_parser
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = {  # name -> (prepare source, source options)
     "body-weight-cpu.pt": ("anny-body-lite", None),
-    "face-happy-cpu.pt": ("anny-face", None),
+    "face-happy-cpu.pt": ("anny-face", {"spread": "range"}),
     "body-weight-gender-cpu.pt": ("anny-body-lite", None),
     "arms-raised-cpu.pt": ("anny-arms", {"lite": True}),
     "face-age-gender-cpu.pt": ("anny-face", {"spread": "range"}),
+    "face-expressions-cpu.pt": ("anny-face", {"spread": "range"}),
 }
 LEAK_MEASURES = {"anny-face": ("height", "width", "depth")}
 """Leakage the cards bound, per source (default: height and overall size)."""
@@ -179,6 +180,17 @@ def card_table(report: dict, source: str) -> str:
                     f"({lk['real_slope']:.2f}) | {'≤ ' + str(limit) if judged else ''} | "
                     f"{yes[lk['leakage'] <= limit] if judged else ''} |"
                 )
+        excess = {
+            b: c["leakage"][f"ridge {b}"]["leakage_excess"]
+            for b in report["attributes"]
+            if b != a and f"ridge {b}" in c["leakage"]
+        }
+        if excess:  # a model of several sliders: how far each moves the others beyond the data
+            worst = max(excess, key=excess.get)
+            lines.append(
+                f"| {a}: leakage into the other sliders beyond the real slopes, max | "
+                f"{excess[worst]:.2f} ({worst}) | ≤ 0.2 | {yes[excess[worst] <= 0.2]} |"
+            )
         lines.append(
             f"| {a}: nearest real, sweeps | {c['sweep_nearest_real_ratio']:.2f}× | "
             f"≤ 1.5× | {yes[c['sweep_nearest_real_ratio'] <= 1.5]} |"

@@ -22,6 +22,7 @@ SHIPPED = [
     ("body-weight-gender-cpu.pt", "weight"),
     ("arms-raised-cpu.pt", "raised_arms"),
     ("face-age-gender-cpu.pt", "age"),
+    ("face-expressions-cpu.pt", "surprise"),
 ]
 CARDS = Path(__file__).resolve().parents[2] / "models" / "cards.json"
 
@@ -89,7 +90,7 @@ def test_shipped_slider_meets_its_model_card_on_independent_measures(name, fresh
         for measure, limit in expected["leakage_at_most"].items():
             assert control["leakage"][measure]["leakage"] <= limit, (measure, control["leakage"])
         assert control["sweep_nearest_real_ratio"] <= expected["sweep_ratio_at_most"]
-        # Each DESIGN.md §7 target the card reports as met holds on this re-measurement too.
+        # Each docs/targets.md target the card reports as met holds on this re-measurement too.
         met = expected.get("targets_met", {})
         if met.get("effect_sd"):
             assert effect >= card["targets"]["effect_sd"], effect

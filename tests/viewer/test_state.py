@@ -101,10 +101,11 @@ def test_upload_encodes_to_the_sliders(state, viewer_model, viewer_dataset):
     verts = np.array(viewer_dataset.verts[0], np.float32)
     data = trimesh.Trimesh(verts, state.faces, process=False).export(file_type="obj")
     raw = state.load_mesh(data.encode(), "subject.obj")
-    z, r = viewer_model.model.encode(torch.from_numpy(verts)[None])
-    # The upload went through OBJ text (about 1e-7 m): r*, a measured position on the real
-    # quantile scale, moves by up to ~1e-5 with it.
-    assert np.allclose(raw, r[0].numpy(), atol=1e-4)
+    # The upload went through OBJ text (about 1e-7 m), which the encoder's refinement may
+    # amplify: encode the vertices the viewer read, the same to the bit.
+    uploaded = loads(data.encode(), "obj")
+    z, r = viewer_model.model.encode(torch.from_numpy(np.asarray(uploaded, np.float32))[None])
+    assert np.allclose(raw, r[0].numpy(), atol=1e-6)
     assert np.array_equal(state.r, np.clip(raw, -1, 1))
     assert state.seed is None and state.source == "subject.obj"
     assert state.generate_command() is None and "z encoded from subject.obj" in state.describe()

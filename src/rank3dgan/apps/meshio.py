@@ -29,6 +29,10 @@ INPUT_SUFFIXES = (".obj", ".ply", ".off", ".glb")
 UNITS = {"m": 1.0, "dm": 0.1, "cm": 0.01, "mm": 0.001}
 """Length units of input meshes, as multipliers to metres."""
 
+RECENTRED_OFFSET_M = 0.25
+"""A mesh whose centre is further than this (and 1.5 template radii) from the template's is
+taken to be re-centred, not in the template frame, and refused."""
+
 
 def check_format(fmt: str) -> str:
     """``fmt`` lower-cased, or ValueError naming the choices."""
@@ -216,9 +220,10 @@ def check_correspondence(
             f"the vertices are not in the template's order; {expected}"
         )
     offset = float(np.linalg.norm(centre - centre_t))
-    # Real anny faces sit up to 1.4 template radii from the template's centre (the head moves
-    # with body height); a re-centred mesh is a metre or more away.
-    if offset > 1.5 * size_t:
+    # Real anny faces sit up to 1.4 template radii (7 cm) from the template's centre, the head
+    # moving with body height, and generated ones a little further (8 cm seen); a re-centred
+    # mesh is a metre or more away (a face at head height, a body at hip height).
+    if offset > max(1.5 * size_t, RECENTRED_OFFSET_M):
         raise MeshError(
             f"{name}: its centre is {offset:.3g} m from the template's (RMS radius {size_t:.3g} "
             "m); meshes must be in the template frame (anny's rest pose, Z up, metres), as "

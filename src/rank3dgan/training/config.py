@@ -163,14 +163,24 @@ SHIPPED_PRESETS: dict[str, TrainConfig] = {
     # One per file in models/, named after it: its card's recipe is `rank3dgan prepare ...`
     # then `rank3dgan train --preset NAME`, and tests/training/test_shipped_presets.py checks
     # that each file's stored configuration is its preset's (apart from the seed).
+    # 150 encoder steps, not 500: a basis G's editing needs no more (r* Spearman, transfer,
+    # edit --to and the round trip as at 500 steps; benchmarks/results/speed.md).
     "body-weight-cpu": dataclasses.replace(
-        TRAIN_PRESETS["cpu-body"], steps=600, adversarial_loss="non-saturating", **_SHIPPED_LOGGING
+        TRAIN_PRESETS["cpu-body"],
+        steps=600,
+        encoder_steps=150,
+        adversarial_loss="non-saturating",
+        **_SHIPPED_LOGGING,
     ),
+    # Trained on faces whose smile is spread over the whole range (`--spread range`), with
+    # the conditional start: sweep ends inside the real range, random samples 1.13x from
+    # real (the marginal start on the same data: low end below p2, 1.37x; models/README.md).
     "face-happy-cpu": dataclasses.replace(
         TRAIN_PRESETS["cpu-face"],
         steps=600,
         adversarial_loss="non-saturating",
         calibration_codes=64,
+        latent_start="conditional:20",
         **_SHIPPED_LOGGING,
     ),
     "arms-raised-cpu": dataclasses.replace(
@@ -185,6 +195,16 @@ SHIPPED_PRESETS: dict[str, TrainConfig] = {
     "face-age-gender-cpu": dataclasses.replace(
         TRAIN_PRESETS["cpu-face"],
         attributes=("age", "gender", "fat"),
+        latent_start="conditional:20",
+        steps=600,
+        snapshot_every=300,
+    ),
+    # The paper's six face expressions, all ranked by one critic, on faces whose six
+    # intensities are drawn independently over the whole range (`--spread range`): the face
+    # identity recipe, whose conditional start carries r across the data's clusters.
+    "face-expressions-cpu": dataclasses.replace(
+        TRAIN_PRESETS["cpu-face"],
+        attributes=("anger", "disgust", "fear", "happy", "sad", "surprise"),
         latent_start="conditional:20",
         steps=600,
         snapshot_every=300,

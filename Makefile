@@ -20,7 +20,7 @@ demo: setup
 	$(PY) -m rank3dgan.demo
 
 # Remake the shipped body-weight-cpu from scratch: its card's anny-body-lite data, its preset
-# (~12 min on 2 cores) and a weight sweep, all under out/demo-train/. STEPS=200 for a quick try.
+# (~4 min on a quiet 2-core machine) and a weight sweep, all under out/demo-train/. STEPS=200 for a quick try.
 demo-train: setup
 	$(PY) -m rank3dgan.demo --train $(if $(STEPS),--steps $(STEPS))
 

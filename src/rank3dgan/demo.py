@@ -11,9 +11,10 @@ and the mesh -> charts -> mesh round-trip report (errors in mm).
 
 ``make demo-train`` (``python -m rank3dgan.demo --train``) remakes ``body-weight-cpu`` from
 scratch: it prepares the card's data (3000 anny-body-lite meshes, 3000 weight comparisons,
-seed 0), trains the ``body-weight-cpu`` preset (600 GAN steps, then the encoder) and generates a
-weight sweep, all under ``out/demo-train/``: about 12 min on 2 cores (about 0.5 min preparing,
-4 training the GAN, 6.5 the encoder, measured with another process on the other core).
+seed 0), trains the ``body-weight-cpu`` preset (600 GAN steps, then 150 encoder steps) and
+generates a weight sweep, all under ``out/demo-train/``: about 4 min on a quiet 2-core machine
+once set up (measured: 3 min 50 s, of which 2 min 40 s the GAN and 55 s the encoder), about
+twice that with other work on the cores.
 """
 
 from __future__ import annotations

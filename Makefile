@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup browser demo demo-train test lint bench clean
+.PHONY: setup browser demo demo-train test lint bench compare clean
 
 setup: $(STAMP)
 
@@ -47,6 +47,11 @@ lint: setup
 
 bench: setup
 	$(PY) benchmarks/charts.py --quick
+
+# benchmarks/results/compare.md remade: prepares the datasets and trains every comparison
+# system that is missing (hours on 2 cores from nothing; what exists is reused), evaluates all.
+compare: setup
+	$(PY) benchmarks/compare_all.py $(if $(DATASETS),--datasets $(DATASETS))
 
 clean:
 	rm -rf $(VENV) out build *.egg-info src/*.egg-info

@@ -43,16 +43,16 @@ DATASETS = {
         "attribute": "raised_arms",
         "title": "anny-arms, raised arms",
     },
-    "face": {"data": "data/face3000", "attribute": "happy", "title": "anny-face, happy"},
+    "face": {"data": "data/face-happy-range", "attribute": "happy", "title": "anny-face, happy"},
 }
 FIGURE = {"lite": "compare.png", "arms": "compare-arms.png", "face": "compare-face.png"}
 R_VALUES = (-1.0, -0.5, 0.0, 0.5, 1.0)
 FIGURE_SEED = 0
 """Each system's figure row uses its own z drawn with this seed (a typical sample: z = 0, the
 mode, is atypical for a generator trained on N(0, I) draws and leaves the voxel GAN empty)."""
-CARD_MINUTES = {  # models/README.md, "time" rows (one shared CPU thread), rounds five and six
-    "body-weight-cpu.pt": 15.1,
-    "face-happy-cpu.pt": 15.0,
+CARD_MINUTES = {  # models/README.md, "time" rows (one shared CPU thread)
+    "body-weight-cpu.pt": 7.1,
+    "face-happy-cpu.pt": 14.1,
     "arms-raised-cpu.pt": 26.1,
 }
 

@@ -148,3 +148,25 @@ def test_tables_and_cells(common):
     assert common.table_row(["1", ""]) == "| 1 |  |"
     assert [common.cell(x) for x in (None, float("nan"), 0.125, 2)] == ["–", "–", "0.12", "2.00"]
     assert common.cell(0.5, "+.1f") == "+0.5"
+
+
+def test_compare_all_plans_every_system_of_each_dataset_and_the_table():
+    """``make compare``'s plan (--dry-run runs nothing): per dataset its data, FCN and each
+    baseline that applies, either there or with the command that makes it, then one evaluation
+    naming every system, and the table last."""
+    done, heavy = run_script("compare_all.py", "--dry-run", "--datasets", "lite", "face")
+    assert done.returncode == 0, done.stderr
+    assert not heavy
+    lines = [line for line in done.stdout.splitlines() if line.startswith("compare: ")]
+    assert lines[-1].endswith("benchmarks/compare.py --table")
+    for key, kinds in (("lite", ("linear", "gmm", "voxel", "atlasnet")),
+                       ("face", ("linear", "gmm", "atlasnet"))):  # fmt: skip
+        mine = [line for line in lines if line.startswith(f"compare: {key}: ")]
+        for kind in kinds:
+            (step,) = [line for line in mine if f"runs/compare/{key}-{kind}/checkpoint" in line
+                       and "evaluate" not in line]  # fmt: skip
+            assert step.endswith(": there") or f"baseline train --kind {kind}" in step
+        (evaluate,) = [line for line in mine if "evaluate every system" in line]
+        assert evaluate.count("--system ") == 1 + len(kinds)
+        assert f"--fcn runs/compare/{key}-fcn.pt" in evaluate
+    assert not any("face-voxel" in line for line in lines)  # voxels need closed meshes

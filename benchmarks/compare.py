@@ -234,7 +234,8 @@ def table(rows: list[dict], slopes: dict[str, dict[str, float]] | None = None) -
                 *[cell(abs(slope.get(x, float("nan")))) for x in leaks],
             ]
             out.append(table_row(cells + [""] * 12))
-        out.append("")
+        dated = ", ".join(f"{r['system']} {r.get('date', '?')} (`{r['checkpoint']}`)" for r in mine)
+        out += ["", f"Evaluated: {dated}.", ""]
     return "\n".join(out)
 
 
@@ -309,10 +310,10 @@ template-topology systems only; its real-vs-real row is the floor). Train minute
 thread on the shared 2-core machine (Rank3DGAN: its model card). The figure rows use each
 system's own z drawn with seed 0: a typical sample, not the same z (the systems' codes differ).
 Voxel on anny-arms has no effect: its bodies are fragments in which no hands can be found.
-The voxel and AtlasNet rows are round two's (their checkpoints are not in this checkout, so
-they have no distribution columns and are left out of the figures); real anny bodies
-voxelised on the voxel baseline's 32³ grid are one piece in 100 of 100 cases (the "one piece"
-column's real-vs-real row), so the fragments are the GAN's, not the grid's.
+Each row is the latest evaluation of its system on its dataset in compare.jsonl, dated under
+its table with the file it read; `make compare` remakes them all. Real anny bodies voxelised
+on the voxel baseline's 32³ grid are one piece in every case (the "one piece" column's
+real-vs-real row), so a voxel sample's fragments are the GAN's, not the grid's.
 """
 
 

@@ -47,6 +47,10 @@ def random_samples(system: Any, count: int, seed: int) -> list[tuple[np.ndarray,
 def chamfer_distances(clouds_a: torch.Tensor, clouds_b: torch.Tensor) -> np.ndarray:
     """Symmetric Chamfer distance between every pair of point clouds, in mm.
 
+    Nearest neighbours by one k-d tree per cloud, queried with every point of the other set
+    at once: O(N_a N_b P log P) instead of the O(N_a N_b P²) of all pairwise distances (300
+    against 300 clouds of 1,024 points: about a minute instead of a quarter of an hour).
+
     Args:
         clouds_a: (N_a, P, 3) metres.
         clouds_b: (N_b, P, 3) metres.
@@ -54,12 +58,20 @@ def chamfer_distances(clouds_a: torch.Tensor, clouds_b: torch.Tensor) -> np.ndar
     Returns:
         (N_a, N_b): (mean nearest distance a -> b + b -> a) / 2, float64.
     """
-    out = np.empty((len(clouds_a), len(clouds_b)))
-    with torch.no_grad():
-        for i in range(len(clouds_a)):
-            d = torch.cdist(clouds_a[i].expand(len(clouds_b), -1, -1), clouds_b)  # (N_b, P, P)
-            out[i] = ((d.min(2).values.mean(1) + d.min(1).values.mean(1)) / 2).double().numpy()
-    return out * MM
+    from scipy.spatial import cKDTree
+
+    a = clouds_a.detach().cpu().double().numpy()
+    b = clouds_b.detach().cpu().double().numpy()
+    a_to_b = np.empty((len(a), len(b)))
+    b_to_a = np.empty((len(a), len(b)))
+    flat_a, flat_b = a.reshape(-1, 3), b.reshape(-1, 3)
+    for j in range(len(b)):  # every point of a to its nearest in cloud b_j
+        d, _ = cKDTree(b[j]).query(flat_a, k=1)
+        a_to_b[:, j] = d.reshape(len(a), -1).mean(1)
+    for i in range(len(a)):  # every point of b to its nearest in cloud a_i
+        d, _ = cKDTree(a[i]).query(flat_b, k=1)
+        b_to_a[i, :] = d.reshape(len(b), -1).mean(1)
+    return (a_to_b + b_to_a) / 2 * MM
 
 
 def _clouds(meshes: list[tuple[np.ndarray, np.ndarray]], points: int, seed: int) -> torch.Tensor:
